@@ -1,0 +1,36 @@
+cmake_minimum_required(VERSION 3.20)
+project(mocap VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(MOCAP_BUILD_TESTS "Build the test suite" ON)
+option(MOCAP_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+
+include(GNUInstallDirs)
+
+find_package(nlohmann_json 3 REQUIRED)
+
+# Warnings and sanitizers are per target, never global flag edits.
+add_library(mocap_warnings INTERFACE)
+target_compile_options(mocap_warnings INTERFACE -Wall -Wextra -Wconversion -Wshadow)
+if(MOCAP_SANITIZE)
+  target_compile_options(mocap_warnings INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer
+                                                  -fno-sanitize-recover=all)
+  target_link_options(mocap_warnings INTERFACE -fsanitize=address,undefined)
+endif()
+
+add_subdirectory(common)
+add_subdirectory(services)
+
+if(MOCAP_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+
+install(DIRECTORY models/ DESTINATION ${CMAKE_INSTALL_DATADIR}/mocap/models)

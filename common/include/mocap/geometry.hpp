@@ -1,0 +1,83 @@
+#pragma once
+
+#include <array>
+#include <cmath>
+#include <cstddef>
+#include <limits>
+
+namespace mocap {
+
+/// A point or direction in millimetres.
+struct Vec3 {
+  double x = 0, y = 0, z = 0;
+
+  constexpr Vec3 operator+(const Vec3& o) const { return {x + o.x, y + o.y, z + o.z}; }
+  constexpr Vec3 operator-(const Vec3& o) const { return {x - o.x, y - o.y, z - o.z}; }
+  constexpr Vec3 operator*(double s) const { return {x * s, y * s, z * s}; }
+  constexpr Vec3 operator/(double s) const { return {x / s, y / s, z / s}; }
+  Vec3& operator+=(const Vec3& o) {
+    x += o.x;
+    y += o.y;
+    z += o.z;
+    return *this;
+  }
+  constexpr bool operator==(const Vec3& o) const { return x == o.x && y == o.y && z == o.z; }
+};
+
+constexpr double dot(const Vec3& a, const Vec3& b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
+constexpr Vec3 cross(const Vec3& a, const Vec3& b) {
+  return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
+}
+inline double norm(const Vec3& a) { return std::sqrt(dot(a, a)); }
+constexpr double squared_distance(const Vec3& a, const Vec3& b) {
+  return dot(a - b, a - b);
+}
+inline double distance(const Vec3& a, const Vec3& b) { return std::sqrt(squared_distance(a, b)); }
+inline bool is_finite(const Vec3& a) {
+  return std::isfinite(a.x) && std::isfinite(a.y) && std::isfinite(a.z);
+}
+inline Vec3 nan_vec() {
+  constexpr double n = std::numeric_limits<double>::quiet_NaN();
+  return {n, n, n};
+}
+
+/// Row-major 3x3 matrix.
+struct Mat3 {
+  std::array<double, 9> m{1, 0, 0, 0, 1, 0, 0, 0, 1};
+
+  double operator()(int r, int c) const { return m[static_cast<std::size_t>(r * 3 + c)]; }
+  double& operator()(int r, int c) { return m[static_cast<std::size_t>(r * 3 + c)]; }
+  Vec3 operator*(const Vec3& v) const {
+    return {m[0] * v.x + m[1] * v.y + m[2] * v.z, m[3] * v.x + m[4] * v.y + m[5] * v.z,
+            m[6] * v.x + m[7] * v.y + m[8] * v.z};
+  }
+  Mat3 operator*(const Mat3& o) const;
+  Mat3 transposed() const;
+  double determinant() const;
+};
+
+/// Unit quaternion (w, x, y, z).
+struct Quat {
+  double w = 1, x = 0, y = 0, z = 0;
+};
+
+Quat to_quaternion(const Mat3& r);
+Mat3 to_matrix(const Quat& q);
+
+/// Rigid transform p' = rotation * p + translation.
+struct Pose {
+  Mat3 rotation;
+  Vec3 translation;
+
+  Vec3 apply(const Vec3& p) const { return rotation * p + translation; }
+};
+
+/// Best rigid fit (Horn's quaternion method, least squares, no scaling) that maps `from[i]` onto
+/// `to[i]` for the `n` pairs. Needs n >= 3 non-collinear pairs for a unique
+/// rotation; with fewer it still returns a pose that maps the centroids onto each other.
+Pose fit_rigid(const Vec3* from, const Vec3* to, std::size_t n);
+
+/// Root mean square of |pose(from[i]) - to[i]|.
+double rms_residual(const Pose& pose, const Vec3* from, const Vec3* to, std::size_t n);
+
+}  // namespace mocap

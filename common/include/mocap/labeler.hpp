@@ -1,0 +1,46 @@
+#pragma once
+
+#include <vector>
+
+#include "mocap/distance_table.hpp"
+#include "mocap/labeling.hpp"
+#include "mocap/model.hpp"
+#include "mocap/search.hpp"
+#include "mocap/select.hpp"
+
+namespace mocap {
+
+struct LabelerOptions {
+  SearchOptions search;
+  SelectOptions select;
+};
+
+/// Labels frames one at a time in one thread: distance table, every part's search, selection.
+/// The same functions run split across processes in the distributed pipeline. Keeps the last
+/// frame's result only as a hint (see SelectOptions::use_hint); not thread-safe.
+class Labeler {
+ public:
+  explicit Labeler(Model model, LabelerOptions options = {});
+
+  /// Labels one frame's unordered points. The reference stays valid until the next call.
+  const Labeling& label(const Vec3* points, std::size_t count);
+  const Labeling& label(const std::vector<Vec3>& points) { return label(points.data(), points.size()); }
+
+  /// Forgets the previous frame (e.g. after a jump in the stream).
+  void forget() { have_previous_ = false; }
+
+  const Model& model() const { return model_; }
+
+ private:
+  Model model_;
+  LabelerOptions options_;
+  double table_length_ = 0;
+  DistanceTable table_;
+  std::vector<CandidateSet> sets_;
+  std::vector<const CandidateSet*> set_ptrs_;
+  SelectScratch scratch_;
+  Labeling current_, previous_;
+  bool have_previous_ = false;
+};
+
+}  // namespace mocap

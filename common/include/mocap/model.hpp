@@ -1,0 +1,89 @@
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json_fwd.hpp>
+
+#include "mocap/geometry.hpp"
+#include "mocap/parts.hpp"
+
+namespace mocap {
+
+/// Three template markers (slots within a part) whose triangle seeds the search.
+struct SeedTriangle {
+  int a = 0, b = 0, c = 0;
+};
+
+/// A marker of another part that stays at a nearly constant distance from this part: the
+/// "labeling element". `exemplars` are places it was seen in this part's frame during
+/// calibration (a spread-out subset): a placement that puts the link marker far from all of them
+/// (a mirror image, a left part on a right limb) scores lower.
+struct PartLink {
+  int marker = -1;      ///< model marker index of the linked marker
+  int other_part = -1;  ///< part that owns it
+  int other_slot = -1;  ///< its slot in that part
+  std::vector<Vec3> exemplars;
+};
+
+/// One body part of a calibrated model.
+struct Part {
+  std::string name;
+  std::vector<int> markers;        ///< model marker indices, one per slot
+  std::vector<Vec3> shape;         ///< template positions in the part's frame, one per slot
+  std::vector<double> distance;    ///< slots x slots mean pairwise distances, mm
+  std::vector<double> tolerance;   ///< slots x slots half-width accepted around `distance`, mm
+  std::vector<double> radius;      ///< per slot: how far an observed point may be from prediction
+  std::vector<SeedTriangle> seeds; ///< well-shaped triangles, best first (rigid parts only)
+  std::vector<PartLink> links;
+
+  std::size_t size() const { return markers.size(); }
+  bool rigid() const { return markers.size() >= 3; }
+  double dist(int i, int j) const { return distance[static_cast<std::size_t>(i) * size() + static_cast<std::size_t>(j)]; }
+  double tol(int i, int j) const { return tolerance[static_cast<std::size_t>(i) * size() + static_cast<std::size_t>(j)]; }
+};
+
+/// Distance range between two markers of different parts (both directions of every link).
+struct LinkRange {
+  int a = -1, b = -1;  ///< model marker indices
+  double min_mm = 0, max_mm = 0;
+};
+
+/// Settings of the calibration, stored with the model so a model file says how it was made.
+struct CalibrationSettings {
+  double tolerance_floor_mm = 5.0;     ///< smallest distance tolerance
+  double tolerance_floor_rel = 0.05;   ///< plus this fraction of the distance
+  double spread_margin_mm = 3.0;       ///< added to the observed half-range of a distance
+  double radius_floor_mm = 12.0;       ///< smallest lookup radius of a predicted marker
+  double link_margin_mm = 25.0;        ///< added on each side of an observed link range
+  double link_margin_rel = 0.15;       ///< plus this fraction of the link distance
+  std::size_t link_exemplars = 48;     ///< link positions kept per link
+};
+
+/// A calibrated body model: what the labeler searches for.
+struct Model {
+  std::vector<std::string> markers;  ///< model marker labels
+  std::vector<int> marker_part;      ///< part index per marker
+  std::vector<int> marker_slot;      ///< slot within its part per marker
+  std::vector<Part> parts;
+  std::vector<LinkRange> link_ranges;
+  CalibrationSettings settings;
+  std::string info_json;  ///< free-form provenance (trials used, ignored labels), kept as JSON text
+
+  std::size_t marker_count() const { return markers.size(); }
+  int find_marker(const std::string& label) const;
+  int find_part(const std::string& name) const;
+  PartsSpec parts_spec() const;
+
+  /// Derived tables (slots, seeds, link indices); call after editing parts or links.
+  void index();
+};
+
+nlohmann::json to_json(const Model& model);
+/// Parses and validates a model document; throws ConfigError naming the key.
+Model model_from_json(const nlohmann::json& doc, const std::string& source);
+Model load_model(const std::string& path);
+void save_model(const std::string& path, const Model& model);
+
+}  // namespace mocap

@@ -1,0 +1,37 @@
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include <nlohmann/json_fwd.hpp>
+
+namespace mocap {
+
+/// One body part as the user describes it in a parts file.
+struct PartSpec {
+  std::string name;
+  std::vector<std::string> markers;  ///< fixed to the segment; 3+ is a rigid set, 1-2 a loose group
+  std::vector<std::string> links;    ///< markers of adjacent parts at a nearly constant distance
+};
+
+/// The user's description of a marker set: `{"parts": [{"name", "markers", "links"}, ...]}`.
+struct PartsSpec {
+  std::vector<PartSpec> parts;
+
+  /// All marker labels in part order.
+  std::vector<std::string> labels() const;
+};
+
+/// Checks names: every label in exactly one part, links name known labels of other parts, part
+/// names unique and non-empty. Throws ConfigError naming the offending label or part.
+void validate(const PartsSpec& spec, const std::string& source);
+
+/// Parses and validates. `source` names the document in errors (usually the file path).
+PartsSpec parse_parts(const nlohmann::json& doc, const std::string& source);
+PartsSpec load_parts(const std::string& path);
+nlohmann::json to_json(const PartsSpec& spec);
+
+/// Parses a JSON file; throws FileError with the byte offset of a syntax error.
+nlohmann::json read_json_file(const std::string& path);
+
+}  // namespace mocap

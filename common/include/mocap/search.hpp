@@ -1,0 +1,68 @@
+#pragma once
+
+#include <cstddef>
+#include <vector>
+
+#include "mocap/distance_table.hpp"
+#include "mocap/geometry.hpp"
+#include "mocap/model.hpp"
+
+namespace mocap {
+
+/// One frame's unordered points; NaN points are never labeled.
+struct Cloud {
+  const Vec3* points = nullptr;
+  std::size_t size = 0;
+};
+
+/// One way of placing a part on the frame's points.
+struct Candidate {
+  std::vector<int> points;      ///< per slot: input point index, or -1 where not observed
+  std::vector<Vec3> positions;  ///< per slot: the observed point, or the estimate from the pose
+  Pose pose;                    ///< template frame to capture frame
+  int observed = 0;             ///< slots with a point
+  double residual_mm = 0;       ///< RMS distance of observed points from the fitted template
+  double score = 0;             ///< higher is better: about one per observed marker, less misfit
+};
+
+/// The candidates of one part for one frame, best first. Keeps its storage between frames.
+class CandidateSet {
+ public:
+  int part = -1;
+
+  std::size_t size() const { return size_; }
+  bool empty() const { return size_ == 0; }
+  Candidate& operator[](std::size_t i) { return pool_[i]; }
+  const Candidate& operator[](std::size_t i) const { return pool_[i]; }
+  void clear() { size_ = 0; }
+  /// Appends a slot sized for `slots` markers and returns it (reusing old storage).
+  Candidate& add(std::size_t slots);
+  void pop() { --size_; }
+  /// Sorts by score, best first, and keeps at most `limit`.
+  void sort_and_trim(std::size_t limit);
+
+ private:
+  std::vector<Candidate> pool_;
+  std::size_t size_ = 0;
+};
+
+struct SearchOptions {
+  std::size_t max_candidates = 16;  ///< kept per part, best scores first
+  std::size_t max_seeds = 24;       ///< seed triangles tried per part
+};
+
+/// Polyhedron search of one rigid part: point triples congruent to a seed triangle (three sides
+/// within tolerance, vertex order known), the other vertices predicted in the triangle's frame and
+/// matched to the nearest unused observed point within the marker's radius, a rigid fit of the
+/// template to all found points, unseen vertices estimated from it. Duplicate placements are
+/// merged. Loose groups (1-2 markers) yield no candidates: they are placed through their links.
+void search_part(const Model& model, int part, const Cloud& cloud, const DistanceTable& table,
+                 CandidateSet& out, const SearchOptions& options = {});
+
+/// The longest distance any seed needs from the table (for DistanceTable::build).
+double longest_seed_side(const Model& model);
+
+/// Score of a candidate: each observed marker counts 1, less half its squared normalised misfit.
+double candidate_score(const Part& part, const Candidate& c);
+
+}  // namespace mocap

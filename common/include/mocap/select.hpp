@@ -1,0 +1,35 @@
+#pragma once
+
+#include <vector>
+
+#include "mocap/labeling.hpp"
+#include "mocap/model.hpp"
+#include "mocap/search.hpp"
+
+namespace mocap {
+
+struct SelectOptions {
+  std::size_t max_nodes = 200000;  ///< branch-and-bound budget; the best found so far is used
+  double hint_bonus = 0.05;        ///< per marker that keeps the point it had last frame
+  bool use_hint = true;
+};
+
+/// Reusable buffers of the selection, so that a steady stream of frames allocates nothing.
+struct SelectScratch {
+  std::vector<int> order, chosen, best, owner;
+  std::vector<double> bound;
+  std::vector<std::vector<int>> ranges_by_part;  ///< link ranges touching each part
+  std::vector<std::vector<double>> scores;       ///< per part, per candidate
+};
+
+/// Chooses one candidate or none per part: no point used twice, every link distance between
+/// chosen parts inside its range, mirror placements rejected through their links, highest total
+/// score (exact branch and bound with an optimistic bound per part). Then places loose groups
+/// through their links, keeps parts seen on fewer than 3 markers near last frame's pose when a
+/// previous labeling is given, estimates unseen markers, and fills `out`.
+/// `sets` is indexed by part; a part with no set (nullptr) is treated as not found.
+void select(const Model& model, const Cloud& cloud, const std::vector<const CandidateSet*>& sets,
+            const Labeling* previous, Labeling& out, SelectScratch& scratch,
+            const SelectOptions& options = {});
+
+}  // namespace mocap

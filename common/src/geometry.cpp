@@ -1,0 +1,154 @@
+#include "mocap/geometry.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace mocap {
+
+Mat3 Mat3::operator*(const Mat3& o) const {
+  Mat3 r;
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) {
+      r(i, j) = (*this)(i, 0) * o(0, j) + (*this)(i, 1) * o(1, j) + (*this)(i, 2) * o(2, j);
+    }
+  }
+  return r;
+}
+
+Mat3 Mat3::transposed() const {
+  Mat3 r;
+  for (int i = 0; i < 3; ++i) {
+    for (int j = 0; j < 3; ++j) r(i, j) = (*this)(j, i);
+  }
+  return r;
+}
+
+double Mat3::determinant() const {
+  const auto& a = m;
+  return a[0] * (a[4] * a[8] - a[5] * a[7]) - a[1] * (a[3] * a[8] - a[5] * a[6]) +
+         a[2] * (a[3] * a[7] - a[4] * a[6]);
+}
+
+Mat3 to_matrix(const Quat& q) {
+  const double w = q.w, x = q.x, y = q.y, z = q.z;
+  Mat3 r;
+  r.m = {1 - 2 * (y * y + z * z), 2 * (x * y - w * z),     2 * (x * z + w * y),
+         2 * (x * y + w * z),     1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+         2 * (x * z - w * y),     2 * (y * z + w * x),     1 - 2 * (x * x + y * y)};
+  return r;
+}
+
+Quat to_quaternion(const Mat3& r) {
+  // Shepperd's method: pick the largest diagonal term for numerical stability.
+  Quat q;
+  const double trace = r(0, 0) + r(1, 1) + r(2, 2);
+  if (trace > 0) {
+    const double s = std::sqrt(trace + 1.0) * 2;
+    q = {0.25 * s, (r(2, 1) - r(1, 2)) / s, (r(0, 2) - r(2, 0)) / s, (r(1, 0) - r(0, 1)) / s};
+  } else if (r(0, 0) > r(1, 1) && r(0, 0) > r(2, 2)) {
+    const double s = std::sqrt(1.0 + r(0, 0) - r(1, 1) - r(2, 2)) * 2;
+    q = {(r(2, 1) - r(1, 2)) / s, 0.25 * s, (r(0, 1) + r(1, 0)) / s, (r(0, 2) + r(2, 0)) / s};
+  } else if (r(1, 1) > r(2, 2)) {
+    const double s = std::sqrt(1.0 + r(1, 1) - r(0, 0) - r(2, 2)) * 2;
+    q = {(r(0, 2) - r(2, 0)) / s, (r(0, 1) + r(1, 0)) / s, 0.25 * s, (r(1, 2) + r(2, 1)) / s};
+  } else {
+    const double s = std::sqrt(1.0 + r(2, 2) - r(0, 0) - r(1, 1)) * 2;
+    q = {(r(1, 0) - r(0, 1)) / s, (r(0, 2) + r(2, 0)) / s, (r(1, 2) + r(2, 1)) / s, 0.25 * s};
+  }
+  if (q.w < 0) q = {-q.w, -q.x, -q.y, -q.z};
+  const double n = std::sqrt(q.w * q.w + q.x * q.x + q.y * q.y + q.z * q.z);
+  return {q.w / n, q.x / n, q.y / n, q.z / n};
+}
+
+namespace {
+
+/// Eigenvector of the largest eigenvalue of a symmetric 4x4 matrix (cyclic Jacobi rotations;
+/// converges in a handful of sweeps for this size and needs no allocation).
+std::array<double, 4> dominant_eigenvector(std::array<double, 16> a) {
+  std::array<double, 16> v{1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1};
+  auto at = [](std::array<double, 16>& m, int r, int c) -> double& {
+    return m[static_cast<std::size_t>(r * 4 + c)];
+  };
+  for (int sweep = 0; sweep < 30; ++sweep) {
+    double off = 0;
+    for (int p = 0; p < 4; ++p) {
+      for (int q = p + 1; q < 4; ++q) off += at(a, p, q) * at(a, p, q);
+    }
+    if (off < 1e-22) break;
+    for (int p = 0; p < 4; ++p) {
+      for (int q = p + 1; q < 4; ++q) {
+        const double apq = at(a, p, q);
+        if (std::abs(apq) < 1e-300) continue;
+        const double theta = (at(a, q, q) - at(a, p, p)) / (2 * apq);
+        const double t =
+            (theta >= 0 ? 1.0 : -1.0) / (std::abs(theta) + std::sqrt(theta * theta + 1));
+        const double c = 1 / std::sqrt(t * t + 1), s = t * c;
+        for (int k = 0; k < 4; ++k) {
+          const double akp = at(a, k, p), akq = at(a, k, q);
+          at(a, k, p) = c * akp - s * akq;
+          at(a, k, q) = s * akp + c * akq;
+        }
+        for (int k = 0; k < 4; ++k) {
+          const double apk = at(a, p, k), aqk = at(a, q, k);
+          at(a, p, k) = c * apk - s * aqk;
+          at(a, q, k) = s * apk + c * aqk;
+        }
+        for (int k = 0; k < 4; ++k) {
+          const double vkp = at(v, k, p), vkq = at(v, k, q);
+          at(v, k, p) = c * vkp - s * vkq;
+          at(v, k, q) = s * vkp + c * vkq;
+        }
+      }
+    }
+  }
+  int best = 0;
+  for (int i = 1; i < 4; ++i) {
+    if (at(a, i, i) > at(a, best, best)) best = i;
+  }
+  return {at(v, 0, best), at(v, 1, best), at(v, 2, best), at(v, 3, best)};
+}
+
+}  // namespace
+
+Pose fit_rigid(const Vec3* from, const Vec3* to, std::size_t n) {
+  Pose pose;
+  if (n == 0) return pose;
+  Vec3 cf, ct;
+  for (std::size_t i = 0; i < n; ++i) {
+    cf += from[i];
+    ct += to[i];
+  }
+  cf = cf / static_cast<double>(n);
+  ct = ct / static_cast<double>(n);
+  // Horn (1987): the rotation is the quaternion maximising q' N q, N built from the
+  // cross-covariance of the centred point sets.
+  double s[3][3] = {};
+  for (std::size_t i = 0; i < n; ++i) {
+    const Vec3 a = from[i] - cf, b = to[i] - ct;
+    const double av[3] = {a.x, a.y, a.z}, bv[3] = {b.x, b.y, b.z};
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 3; ++c) s[r][c] += av[r] * bv[c];
+    }
+  }
+  const double sxx = s[0][0], sxy = s[0][1], sxz = s[0][2], syx = s[1][0], syy = s[1][1],
+               syz = s[1][2], szx = s[2][0], szy = s[2][1], szz = s[2][2];
+  const std::array<double, 16> nmat{sxx + syy + szz,  syz - szy, szx - sxz, sxy - syx, syz - szy,
+                                    sxx - syy - szz,  sxy + syx, szx + sxz, szx - sxz, sxy + syx,
+                                    -sxx + syy - szz, syz + szy, sxy - syx, szx + sxz, syz + szy,
+                                    -sxx - syy + szz};
+  const auto e = dominant_eigenvector(nmat);
+  const double len = std::sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2] + e[3] * e[3]);
+  const Quat q = len > 0 ? Quat{e[0] / len, e[1] / len, e[2] / len, e[3] / len} : Quat{};
+  pose.rotation = to_matrix(q);
+  pose.translation = ct - pose.rotation * cf;
+  return pose;
+}
+
+double rms_residual(const Pose& pose, const Vec3* from, const Vec3* to, std::size_t n) {
+  if (n == 0) return 0;
+  double sum = 0;
+  for (std::size_t i = 0; i < n; ++i) sum += squared_distance(pose.apply(from[i]), to[i]);
+  return std::sqrt(sum / static_cast<double>(n));
+}
+
+}  // namespace mocap

@@ -1,0 +1,42 @@
+#include "mocap/labeler.hpp"
+
+#include <chrono>
+#include <utility>
+
+namespace mocap {
+
+namespace {
+
+double micros_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
+}
+
+}  // namespace
+
+Labeler::Labeler(Model model, LabelerOptions options)
+    : model_(std::move(model)), options_(options), table_length_(longest_seed_side(model_)) {
+  sets_.resize(model_.parts.size());
+  for (std::size_t p = 0; p < sets_.size(); ++p) sets_[p].part = static_cast<int>(p);
+  for (auto& s : sets_) set_ptrs_.push_back(&s);
+}
+
+const Labeling& Labeler::label(const Vec3* points, std::size_t count) {
+  const Cloud cloud{points, count};
+  auto t0 = std::chrono::steady_clock::now();
+  table_.build(points, count, table_length_);
+  const double table_us = micros_since(t0);
+  t0 = std::chrono::steady_clock::now();
+  for (std::size_t p = 0; p < sets_.size(); ++p) {
+    search_part(model_, static_cast<int>(p), cloud, table_, sets_[p], options_.search);
+  }
+  const double search_us = micros_since(t0);
+  t0 = std::chrono::steady_clock::now();
+  std::swap(current_, previous_);
+  select(model_, cloud, set_ptrs_, have_previous_ ? &previous_ : nullptr, current_, scratch_,
+         options_.select);
+  current_.times = {table_us, search_us, micros_since(t0)};
+  have_previous_ = true;
+  return current_;
+}
+
+}  // namespace mocap

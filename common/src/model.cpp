@@ -1,0 +1,325 @@
+#include "mocap/model.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <map>
+#include <nlohmann/json.hpp>
+
+#include "mocap/error.hpp"
+
+namespace mocap {
+
+int Model::find_marker(const std::string& label) const {
+  auto it = std::find(markers.begin(), markers.end(), label);
+  return it == markers.end() ? -1 : static_cast<int>(it - markers.begin());
+}
+
+int Model::find_part(const std::string& name) const {
+  for (std::size_t i = 0; i < parts.size(); ++i) {
+    if (parts[i].name == name) return static_cast<int>(i);
+  }
+  return -1;
+}
+
+PartsSpec Model::parts_spec() const {
+  PartsSpec spec;
+  for (const auto& p : parts) {
+    PartSpec s;
+    s.name = p.name;
+    for (int m : p.markers) s.markers.push_back(markers[static_cast<std::size_t>(m)]);
+    for (const auto& l : p.links) s.links.push_back(markers[static_cast<std::size_t>(l.marker)]);
+    spec.parts.push_back(std::move(s));
+  }
+  return spec;
+}
+
+namespace {
+
+/// Smallest altitude of a triangle: how far it is from degenerate.
+double min_altitude(const Vec3& a, const Vec3& b, const Vec3& c) {
+  const double area2 = norm(cross(b - a, c - a));
+  const double longest = std::max({distance(a, b), distance(b, c), distance(c, a)});
+  return longest > 0 ? area2 / longest : 0;
+}
+
+// Triangles thinner than this are poorly conditioned for placing a part.
+constexpr double kMinSeedAltitudeMm = 8.0;
+
+void index_seeds(Part& part) {
+  part.seeds.clear();
+  if (!part.rigid() || part.shape.size() != part.size()) return;
+  std::vector<std::pair<double, SeedTriangle>> all;
+  const int n = static_cast<int>(part.size());
+  for (int a = 0; a < n; ++a) {
+    for (int b = a + 1; b < n; ++b) {
+      for (int c = b + 1; c < n; ++c) {
+        const auto& s = part.shape;
+        const double h =
+            min_altitude(s[static_cast<std::size_t>(a)], s[static_cast<std::size_t>(b)],
+                         s[static_cast<std::size_t>(c)]);
+        if (h >= kMinSeedAltitudeMm) all.push_back({h, SeedTriangle{a, b, c}});
+      }
+    }
+  }
+  std::stable_sort(all.begin(), all.end(),
+                   [](const auto& x, const auto& y) { return x.first > y.first; });
+  for (const auto& [h, t] : all) part.seeds.push_back(t);
+}
+
+}  // namespace
+
+void Model::index() {
+  marker_part.assign(markers.size(), -1);
+  marker_slot.assign(markers.size(), -1);
+  for (std::size_t p = 0; p < parts.size(); ++p) {
+    for (std::size_t s = 0; s < parts[p].markers.size(); ++s) {
+      const auto m = static_cast<std::size_t>(parts[p].markers[s]);
+      marker_part[m] = static_cast<int>(p);
+      marker_slot[m] = static_cast<int>(s);
+    }
+  }
+  for (auto& part : parts) {
+    index_seeds(part);
+    for (auto& link : part.links) {
+      link.other_part = marker_part[static_cast<std::size_t>(link.marker)];
+      link.other_slot = marker_slot[static_cast<std::size_t>(link.marker)];
+    }
+  }
+}
+
+namespace {
+
+double round_to(double v, double step) { return std::round(v / step) * step; }
+
+nlohmann::json matrix_json(const std::vector<double>& m, std::size_t n) {
+  nlohmann::json rows = nlohmann::json::array();
+  for (std::size_t i = 0; i < n; ++i) {
+    nlohmann::json row = nlohmann::json::array();
+    for (std::size_t j = 0; j < n; ++j) row.push_back(round_to(m[i * n + j], 1e-3));
+    rows.push_back(row);
+  }
+  return rows;
+}
+
+}  // namespace
+
+nlohmann::json to_json(const Model& model) {
+  nlohmann::json parts = nlohmann::json::array();
+  for (const auto& p : model.parts) {
+    nlohmann::json markers = nlohmann::json::array(), shape = nlohmann::json::array(),
+                   radius = nlohmann::json::array(), links = nlohmann::json::array();
+    for (std::size_t s = 0; s < p.size(); ++s) {
+      markers.push_back(model.markers[static_cast<std::size_t>(p.markers[s])]);
+      const Vec3& v = p.shape[s];
+      shape.push_back({round_to(v.x, 1e-3), round_to(v.y, 1e-3), round_to(v.z, 1e-3)});
+      radius.push_back(round_to(p.radius[s], 1e-3));
+    }
+    for (const auto& l : p.links) {
+      nlohmann::json exemplars = nlohmann::json::array();
+      for (const auto& e : l.exemplars) {
+        exemplars.push_back({round_to(e.x, 0.1), round_to(e.y, 0.1), round_to(e.z, 0.1)});
+      }
+      links.push_back({{"marker", model.markers[static_cast<std::size_t>(l.marker)]},
+                       {"exemplars", exemplars}});
+    }
+    parts.push_back({{"name", p.name},
+                     {"markers", markers},
+                     {"template", shape},
+                     {"distances", matrix_json(p.distance, p.size())},
+                     {"tolerances", matrix_json(p.tolerance, p.size())},
+                     {"radius", radius},
+                     {"links", links}});
+  }
+  nlohmann::json ranges = nlohmann::json::array();
+  for (const auto& r : model.link_ranges) {
+    if (r.a > r.b) continue;  // stored once; both directions are rebuilt on load
+    ranges.push_back({{"a", model.markers[static_cast<std::size_t>(r.a)]},
+                      {"b", model.markers[static_cast<std::size_t>(r.b)]},
+                      {"min_mm", round_to(r.min_mm, 1e-3)},
+                      {"max_mm", round_to(r.max_mm, 1e-3)}});
+  }
+  const auto& s = model.settings;
+  nlohmann::json doc = {{"format", "mocap-model"},
+                        {"version", 1},
+                        {"markers", model.markers},
+                        {"settings",
+                         {{"tolerance_floor_mm", s.tolerance_floor_mm},
+                          {"tolerance_floor_rel", s.tolerance_floor_rel},
+                          {"spread_margin_mm", s.spread_margin_mm},
+                          {"radius_floor_mm", s.radius_floor_mm},
+                          {"link_margin_mm", s.link_margin_mm},
+                          {"link_margin_rel", s.link_margin_rel},
+                          {"link_exemplars", s.link_exemplars}}},
+                        {"parts", parts},
+                        {"link_ranges", ranges}};
+  if (!model.info_json.empty()) doc["info"] = nlohmann::json::parse(model.info_json);
+  return doc;
+}
+
+namespace {
+
+/// Reads typed values out of a JSON object and names the full key path in every error.
+class Reader {
+ public:
+  Reader(const nlohmann::json& j, std::string where) : j_(j), where_(std::move(where)) {}
+
+  const nlohmann::json& get(const char* key) const {
+    auto it = j_.find(key);
+    if (it == j_.end()) throw ConfigError(where_ + ": missing key \"" + key + "\"");
+    return *it;
+  }
+  std::string path(const char* key) const { return where_ + "." + key; }
+
+  double number(const nlohmann::json& v, const std::string& at) const {
+    if (!v.is_number()) throw ConfigError(at + ": expected a number, found " + v.dump());
+    const double d = v.get<double>();
+    if (!std::isfinite(d)) throw ConfigError(at + ": not a finite number");
+    return d;
+  }
+  double number(const char* key) const { return number(get(key), path(key)); }
+  std::string string(const nlohmann::json& v, const std::string& at) const {
+    if (!v.is_string()) throw ConfigError(at + ": expected a string, found " + v.dump());
+    return v.get<std::string>();
+  }
+  const nlohmann::json& array(const char* key, std::size_t size = SIZE_MAX) const {
+    const auto& v = get(key);
+    if (!v.is_array()) throw ConfigError(path(key) + ": expected an array");
+    if (size != SIZE_MAX && v.size() != size) {
+      throw ConfigError(path(key) + ": expected " + std::to_string(size) + " entries, found " +
+                        std::to_string(v.size()));
+    }
+    return v;
+  }
+  Vec3 vec(const nlohmann::json& v, const std::string& at) const {
+    if (!v.is_array() || v.size() != 3) throw ConfigError(at + ": expected [x, y, z]");
+    return {number(v[0], at), number(v[1], at), number(v[2], at)};
+  }
+
+ private:
+  const nlohmann::json& j_;
+  std::string where_;
+};
+
+std::vector<double> read_matrix(const Reader& r, const char* key, std::size_t n) {
+  const auto& rows = r.array(key, n);
+  std::vector<double> m(n * n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::string at = r.path(key) + "[" + std::to_string(i) + "]";
+    if (!rows[i].is_array() || rows[i].size() != n) {
+      throw ConfigError(at + ": expected " + std::to_string(n) + " numbers");
+    }
+    for (std::size_t j = 0; j < n; ++j) m[i * n + j] = r.number(rows[i][j], at);
+  }
+  return m;
+}
+
+}  // namespace
+
+Model model_from_json(const nlohmann::json& doc, const std::string& source) {
+  if (!doc.is_object()) throw ConfigError(source + ": the model must be a JSON object");
+  Reader top(doc, source);
+  if (top.string(top.get("format"), top.path("format")) != "mocap-model") {
+    throw ConfigError(source + ": \"format\" must be \"mocap-model\" (is this a parts file?)");
+  }
+  if (top.number("version") != 1) throw ConfigError(source + ": unsupported model \"version\"");
+  Model model;
+  const auto& markers = top.array("markers");
+  for (std::size_t i = 0; i < markers.size(); ++i) {
+    model.markers.push_back(top.string(markers[i], source + ".markers[" + std::to_string(i) + "]"));
+  }
+  if (doc.contains("settings")) {
+    Reader s(top.get("settings"), source + ".settings");
+    auto& cs = model.settings;
+    cs.tolerance_floor_mm = s.number("tolerance_floor_mm");
+    cs.tolerance_floor_rel = s.number("tolerance_floor_rel");
+    cs.spread_margin_mm = s.number("spread_margin_mm");
+    cs.radius_floor_mm = s.number("radius_floor_mm");
+    cs.link_margin_mm = s.number("link_margin_mm");
+    cs.link_margin_rel = s.number("link_margin_rel");
+    cs.link_exemplars = static_cast<std::size_t>(s.number("link_exemplars"));
+  }
+  // The parts section must agree with the marker list; reuse the parts file's checks.
+  PartsSpec spec;
+  const auto& parts = top.array("parts");
+  std::vector<std::vector<std::string>> link_labels;
+  for (std::size_t i = 0; i < parts.size(); ++i) {
+    const std::string at = source + ".parts[" + std::to_string(i) + "]";
+    if (!parts[i].is_object()) throw ConfigError(at + ": expected an object");
+    Reader pr(parts[i], at);
+    Part part;
+    part.name = pr.string(pr.get("name"), pr.path("name"));
+    PartSpec ps;
+    ps.name = part.name;
+    const auto& labels = pr.array("markers");
+    for (std::size_t s = 0; s < labels.size(); ++s) {
+      const std::string label = pr.string(labels[s], pr.path("markers"));
+      const int m = model.find_marker(label);
+      if (m < 0)
+        throw ConfigError(pr.path("markers") + ": \"" + label + "\" is not in \"markers\"");
+      part.markers.push_back(m);
+      ps.markers.push_back(label);
+    }
+    const std::size_t n = part.size();
+    const auto& shape = pr.array("template", n);
+    for (std::size_t s = 0; s < n; ++s) part.shape.push_back(pr.vec(shape[s], pr.path("template")));
+    part.distance = read_matrix(pr, "distances", n);
+    part.tolerance = read_matrix(pr, "tolerances", n);
+    const auto& radius = pr.array("radius", n);
+    for (std::size_t s = 0; s < n; ++s) {
+      part.radius.push_back(pr.number(radius[s], pr.path("radius")));
+      if (part.radius.back() <= 0) throw ConfigError(pr.path("radius") + ": must be positive");
+    }
+    const auto& links = pr.array("links");
+    for (std::size_t k = 0; k < links.size(); ++k) {
+      const std::string lat = pr.path("links") + "[" + std::to_string(k) + "]";
+      if (!links[k].is_object()) throw ConfigError(lat + ": expected an object");
+      Reader lr(links[k], lat);
+      PartLink link;
+      const std::string label = lr.string(lr.get("marker"), lr.path("marker"));
+      link.marker = model.find_marker(label);
+      if (link.marker < 0)
+        throw ConfigError(lr.path("marker") + ": unknown marker \"" + label + "\"");
+      for (const auto& e : lr.array("exemplars")) link.exemplars.push_back(lr.vec(e, lr.path("exemplars")));
+      part.links.push_back(link);
+      ps.links.push_back(label);
+    }
+    spec.parts.push_back(std::move(ps));
+    model.parts.push_back(std::move(part));
+  }
+  validate(spec, source);
+  if (spec.labels().size() != model.markers.size()) {
+    throw ConfigError(source + ": every entry of \"markers\" must belong to exactly one part");
+  }
+  const auto& ranges = top.array("link_ranges");
+  for (std::size_t k = 0; k < ranges.size(); ++k) {
+    const std::string at = source + ".link_ranges[" + std::to_string(k) + "]";
+    if (!ranges[k].is_object()) throw ConfigError(at + ": expected an object");
+    Reader rr(ranges[k], at);
+    LinkRange r;
+    const std::string a = rr.string(rr.get("a"), rr.path("a"));
+    const std::string b = rr.string(rr.get("b"), rr.path("b"));
+    r.a = model.find_marker(a);
+    r.b = model.find_marker(b);
+    if (r.a < 0 || r.b < 0) throw ConfigError(at + ": unknown marker");
+    r.min_mm = rr.number("min_mm");
+    r.max_mm = rr.number("max_mm");
+    if (r.min_mm > r.max_mm) throw ConfigError(at + ": min_mm > max_mm");
+    model.link_ranges.push_back(r);
+    model.link_ranges.push_back({r.b, r.a, r.min_mm, r.max_mm});
+  }
+  if (doc.contains("info")) model.info_json = doc["info"].dump();
+  model.index();
+  return model;
+}
+
+Model load_model(const std::string& path) { return model_from_json(read_json_file(path), path); }
+
+void save_model(const std::string& path, const Model& model) {
+  std::ofstream out(path);
+  if (!out) throw FileError(path, "cannot open for writing");
+  out << to_json(model).dump(1) << '\n';
+  if (!out) throw FileError(path, "write failed");
+}
+
+}  // namespace mocap

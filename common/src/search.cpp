@@ -1,0 +1,175 @@
+#include "mocap/search.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace mocap {
+
+Candidate& CandidateSet::add(std::size_t slots) {
+  if (size_ == pool_.size()) pool_.emplace_back();
+  Candidate& c = pool_[size_++];
+  c.points.assign(slots, -1);
+  c.positions.resize(slots);
+  c.observed = 0;
+  c.residual_mm = 0;
+  c.score = 0;
+  return c;
+}
+
+void CandidateSet::sort_and_trim(std::size_t limit) {
+  // Sort indices' worth of objects in place; swapping keeps the inner buffers alive.
+  std::sort(pool_.begin(), pool_.begin() + static_cast<std::ptrdiff_t>(size_),
+            [](const Candidate& a, const Candidate& b) { return a.score > b.score; });
+  size_ = std::min(size_, limit);
+}
+
+double longest_seed_side(const Model& model) {
+  double longest = 0;
+  for (const auto& part : model.parts) {
+    for (const auto& s : part.seeds) {
+      longest = std::max({longest, part.dist(s.a, s.b) + part.tol(s.a, s.b)});
+    }
+  }
+  return longest;
+}
+
+double candidate_score(const Part& part, const Candidate& c) {
+  double score = 0;
+  for (std::size_t s = 0; s < part.size(); ++s) {
+    if (c.points[s] < 0) continue;
+    const double e = distance(c.pose.apply(part.shape[s]), c.positions[s]) / part.radius[s];
+    score += 1.0 - 0.5 * std::min(1.0, e * e);
+  }
+  return score;
+}
+
+namespace {
+
+bool uses(const Candidate& c, int point) {
+  return std::find(c.points.begin(), c.points.end(), point) != c.points.end();
+}
+
+/// Nearest observed point to `at` within `radius`, not already in `c`; -1 if none.
+int nearest_free(const Cloud& cloud, const Candidate& c, const Vec3& at, double radius) {
+  int best = -1;
+  double best_d2 = radius * radius;
+  for (std::size_t i = 0; i < cloud.size; ++i) {
+    const double d2 = squared_distance(cloud.points[i], at);
+    if (d2 < best_d2 && !uses(c, static_cast<int>(i))) {
+      best_d2 = d2;
+      best = static_cast<int>(i);
+    }
+  }
+  return best;
+}
+
+void fit_observed(const Part& part, Candidate& c) {
+  Vec3 from[64], to[64];
+  std::size_t n = 0;
+  for (std::size_t s = 0; s < part.size() && n < 64; ++s) {
+    if (c.points[s] < 0) continue;
+    from[n] = part.shape[s];
+    to[n] = c.positions[s];
+    ++n;
+  }
+  c.pose = fit_rigid(from, to, n);
+  c.residual_mm = rms_residual(c.pose, from, to, n);
+}
+
+/// Completes a candidate from its seed triangle; false if it is a duplicate of one already kept.
+void place_from_seed(const Part& part, const Cloud& cloud, const SeedTriangle& seed, int p, int q,
+                     int r, Candidate& c) {
+  const std::size_t n = part.size();
+  const auto a = static_cast<std::size_t>(seed.a), b = static_cast<std::size_t>(seed.b),
+             cs = static_cast<std::size_t>(seed.c);
+  c.points[a] = p;
+  c.points[b] = q;
+  c.points[cs] = r;
+  c.positions[a] = cloud.points[p];
+  c.positions[b] = cloud.points[q];
+  c.positions[cs] = cloud.points[r];
+  fit_observed(part, c);
+  bool grew = false;
+  for (std::size_t s = 0; s < n; ++s) {
+    if (c.points[s] >= 0) continue;
+    const int found = nearest_free(cloud, c, c.pose.apply(part.shape[s]), part.radius[s]);
+    if (found < 0) continue;
+    c.points[s] = found;
+    c.positions[s] = cloud.points[found];
+    grew = true;
+  }
+  if (grew) {
+    fit_observed(part, c);
+    // A point taken on the triangle's rough pose may not survive the better fit.
+    bool dropped = false;
+    for (std::size_t s = 0; s < n; ++s) {
+      if (c.points[s] < 0 || s == a || s == b || s == cs) continue;
+      if (distance(c.pose.apply(part.shape[s]), c.positions[s]) > part.radius[s]) {
+        c.points[s] = -1;
+        dropped = true;
+      }
+    }
+    if (dropped) fit_observed(part, c);
+  }
+  c.observed = 0;
+  for (std::size_t s = 0; s < n; ++s) {
+    if (c.points[s] >= 0) {
+      ++c.observed;
+    } else {
+      c.positions[s] = c.pose.apply(part.shape[s]);
+    }
+  }
+  c.score = candidate_score(part, c);
+}
+
+bool same_assignment(const Candidate& x, const Candidate& y) { return x.points == y.points; }
+
+}  // namespace
+
+void search_part(const Model& model, int part_index, const Cloud& cloud, const DistanceTable& table,
+                 CandidateSet& out, const SearchOptions& options) {
+  out.clear();
+  out.part = part_index;
+  const Part& part = model.parts[static_cast<std::size_t>(part_index)];
+  if (!part.rigid() || cloud.size < 3) return;
+  const std::size_t n = part.size();
+  const std::size_t seeds = std::min(options.max_seeds, part.seeds.size());
+  for (std::size_t k = 0; k < seeds; ++k) {
+    const SeedTriangle& seed = part.seeds[k];
+    const double dab = part.dist(seed.a, seed.b), tab = part.tol(seed.a, seed.b);
+    const double dac = part.dist(seed.a, seed.c), tac = part.tol(seed.a, seed.c);
+    const double dbc = part.dist(seed.b, seed.c), tbc = part.tol(seed.b, seed.c);
+    const auto sa = static_cast<std::size_t>(seed.a), sb = static_cast<std::size_t>(seed.b),
+               sc = static_cast<std::size_t>(seed.c);
+    auto try_oriented = [&](int p, int q) {
+      const float* rp = table.row(static_cast<std::size_t>(p));
+      const float* rq = table.row(static_cast<std::size_t>(q));
+      for (std::size_t r = 0; r < cloud.size; ++r) {
+        if (!(std::abs(rp[r] - dac) <= tac) || !(std::abs(rq[r] - dbc) <= tbc)) continue;
+        if (static_cast<int>(r) == p || static_cast<int>(r) == q) continue;
+        const int ri = static_cast<int>(r);
+        // Another seed of this part already found the placement holding this triangle.
+        bool known = false;
+        for (std::size_t i = 0; i < out.size() && !known; ++i) {
+          const auto& pts = out[i].points;
+          known = pts[sa] == p && pts[sb] == q && pts[sc] == ri;
+        }
+        if (known) continue;
+        Candidate& c = out.add(n);
+        place_from_seed(part, cloud, seed, p, q, ri, c);
+        bool duplicate = false;
+        for (std::size_t i = 0; i + 1 < out.size() && !duplicate; ++i) {
+          duplicate = same_assignment(out[i], c);
+        }
+        if (duplicate) out.pop();
+      }
+    };
+    table.for_each_in_range(dab - tab, dab + tab, [&](const DistanceTable::Pair& pr) {
+      try_oriented(pr.i, pr.j);
+      try_oriented(pr.j, pr.i);
+    });
+  }
+  out.sort_and_trim(options.max_candidates);
+}
+
+}  // namespace mocap

@@ -1,0 +1,298 @@
+#include "commands.hpp"
+
+#include <algorithm>
+#include <cctype>
+#include <fstream>
+#include <iostream>
+#include <nlohmann/json.hpp>
+
+#include "mocap/args.hpp"
+#include "mocap/calibrate.hpp"
+#include "mocap/error.hpp"
+#include "mocap/eval.hpp"
+#include "mocap/jsonl.hpp"
+#include "mocap/labeler.hpp"
+#include "mocap/synth.hpp"
+
+namespace mocap::tool {
+
+namespace {
+
+constexpr const char* kMainHelp = R"(usage: mocap <command> [options]
+
+commands:
+  calibrate  build a body model from labeled trials
+  label      label a file offline
+  eval       measure labeling against a labeled trial
+  synth      write the built-in synthetic subject
+
+Run `mocap <command> --help` for the options of one command.
+Exit codes: 0 success, 1 failure (bad file, model or data), 2 bad command line.
+)";
+
+constexpr const char* kCalibrateHelp = R"(usage: mocap calibrate --trial FILE[@A:B] [--trial ...] --parts PARTS.json -o MODEL.json
+
+Builds a body model from labeled trials (TRC or C3D), e.g. a standing static trial plus a short
+range-of-motion trial. A:B are frame indices counted from 0, both included.
+  --trial FILE[@A:B]  labeled trial, repeatable
+  --parts FILE        the parts file: {"parts": [{"name", "markers", "links"}, ...]}
+  -o, --output FILE   the model file to write (JSON)
+)";
+
+constexpr const char* kPerturbHelp = R"(  --occlude R         fraction of marker-frames removed, in contiguous gaps (default 0)
+  --gap-frames G      mean gap length in frames (default 10)
+  --ghosts K          spurious points per frame in the subject's box grown by 0.3 m (default 0)
+  --noise-mm S        Gaussian noise per axis, mm (default 0)
+  --seed N            seed of shuffling and perturbation (default 1)
+)";
+
+constexpr const char* kLabelHelp = R"(usage: mocap label --model MODEL.json --input FILE -o OUT [options]
+
+Labels every frame of a TRC or C3D file. Its labels and point order are ignored: the points of
+each frame are shuffled (seeded) and labeled from the current frame, with the previous one as a
+hint. OUT is .trc or .c3d (the model markers, observed or estimated) or .jsonl (everything:
+status, input point index, unlabeled points, part poses).
+  --model FILE        calibrated model
+  --input FILE        TRC or C3D file
+  -o, --output FILE   .trc, .c3d or .jsonl
+  --frames A:B        frame range (default all)
+)";
+
+constexpr const char* kEvalHelp = R"(usage: mocap eval --model MODEL.json --trial FILE [options]
+
+For each frame of a labeled trial: strip the labels, shuffle, perturb, label, compare with truth.
+  --model FILE        calibrated model
+  --trial FILE        labeled TRC or C3D file
+  --frames A:B        frame range (default all)
+  --json              print one JSON object instead of the table
+)";
+
+constexpr const char* kSynthHelp = R"(usage: mocap synth -o FILE [options]
+
+Writes the built-in synthetic subject (48 markers on 11 parts, walking and turning) with its
+ground-truth labels, as TRC or C3D. Ghosts are written as extra markers named Ghost1, Ghost2...
+  -o, --output FILE   .trc or .c3d
+  --frames N          number of frames (default 600)
+  --rate HZ           frame rate (default 120)
+  --static            a standing calibration trial instead of walking
+  --model-out FILE    also write the model calibrated on the built-in subject
+)";
+
+const std::vector<std::string> kPerturbOptions = {"occlude", "gap-frames", "ghosts", "noise-mm",
+                                                  "seed"};
+
+std::vector<std::string> with(std::vector<std::string> a, const std::vector<std::string>& b) {
+  a.insert(a.end(), b.begin(), b.end());
+  return a;
+}
+
+bool wants_help(int argc, const char* const* argv) {
+  for (int i = 2; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--help" || a == "-h") return true;
+  }
+  return false;
+}
+
+/// `-o FILE` is accepted as a short form of `--output FILE`.
+std::vector<const char*> expand_short(int argc, const char* const* argv) {
+  std::vector<const char*> out(argv, argv + argc);
+  for (auto& a : out) {
+    if (std::string(a) == "-o") a = "--output";
+  }
+  return out;
+}
+
+Perturbation perturbation_from(const Args& args) {
+  Perturbation p;
+  p.occlude = args.number("occlude", 0, 0, 0.95);
+  p.gap_frames = args.number("gap-frames", 10, 1, 1e6);
+  p.ghosts = static_cast<int>(args.integer("ghosts", 0, 0, 10000));
+  p.noise_mm = args.number("noise-mm", 0, 0, 100);
+  p.seed = static_cast<std::uint64_t>(args.integer("seed", 1, 0, 1L << 62));
+  return p;
+}
+
+int calibrate_command(const Args& args, std::ostream& out) {
+  const auto trials = args.all("trial");
+  if (trials.empty()) throw UsageError("option --trial is required");
+  const PartsSpec parts = load_parts(args.required("parts"));
+  const std::string output = args.required("output");
+  std::vector<CalibrationInput> inputs;
+  for (const auto& t : trials) {
+    const TrialSpec spec = parse_trial_spec(t);
+    inputs.push_back({t, slice(read_trial(spec.path), spec.range)});
+  }
+  CalibrationReport report;
+  const Model model = calibrate(parts, inputs, CalibrationSettings{}, &report);
+  save_model(output, model);
+  out << "calibrated " << model.parts.size() << " parts, " << model.marker_count()
+      << " markers from " << report.frames << " frames -> " << output << "\n";
+  if (!report.ignored_labels.empty()) {
+    out << "ignored labels (not in the parts file):";
+    for (const auto& l : report.ignored_labels) out << ' ' << l;
+    out << "\n";
+  }
+  return kOk;
+}
+
+std::string lower_extension(const std::string& path) {
+  const auto dot = path.rfind('.');
+  std::string ext = dot == std::string::npos ? "" : path.substr(dot + 1);
+  std::transform(ext.begin(), ext.end(), ext.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  return ext;
+}
+
+int label_command(const Args& args, std::ostream& out) {
+  const Model model = load_model(args.required("model"));
+  const std::string input = args.required("input"), output = args.required("output");
+  const std::string ext = lower_extension(output);
+  if (ext != "trc" && ext != "c3d" && ext != "jsonl") {
+    throw UsageError("output must end in .trc, .c3d or .jsonl: " + output);
+  }
+  const Trial whole = read_trial(input);
+  const Trial trial = args.has("frames") ? slice(whole, parse_frame_range(*args.get("frames"))) : whole;
+  Perturber perturber(trial.marker_count(), perturbation_from(args));
+  Labeler labeler(model);
+  Trial labeled;
+  labeled.labels = model.markers;
+  labeled.rate_hz = trial.rate_hz;
+  labeled.first_frame = trial.first_frame;
+  std::ofstream jsonl;
+  if (ext == "jsonl") {
+    jsonl.open(output);
+    if (!jsonl) throw FileError(output, "cannot open for writing");
+  }
+  PerturbedFrame frame;
+  std::size_t labeled_points = 0, points = 0;
+  for (std::size_t f = 0; f < trial.frame_count(); ++f) {
+    perturber.apply(trial, f, frame);
+    const Labeling& result = labeler.label(frame.points);
+    points += frame.points.size();
+    labeled_points += frame.points.size() - result.unlabeled.size();
+    if (ext == "jsonl") {
+      write_jsonl(jsonl, model, result, trial.first_frame + static_cast<long>(f));
+    } else {
+      for (const auto& m : result.markers) labeled.samples.push_back(m.position);
+    }
+  }
+  if (ext == "jsonl") {
+    if (!jsonl.flush()) throw FileError(output, "write failed");
+  } else {
+    write_trial(output, labeled);
+  }
+  out << "labeled " << trial.frame_count() << " frames: " << labeled_points << " of " << points
+      << " points -> " << output << "\n";
+  return kOk;
+}
+
+int eval_command(const Args& args, std::ostream& out) {
+  const Model model = load_model(args.required("model"));
+  const Trial trial = read_trial(args.required("trial"));
+  EvalOptions options;
+  if (auto f = args.get("frames")) options.frames = parse_frame_range(*f);
+  options.perturbation = perturbation_from(args);
+  const EvalResult result = evaluate(model, trial, options);
+  if (args.flag("json")) {
+    out << to_json(result).dump() << "\n";
+  } else {
+    out << format_table(result);
+  }
+  return kOk;
+}
+
+int synth_command(const Args& args, std::ostream& out) {
+  synth::Options options;
+  options.frames = static_cast<std::size_t>(args.integer("frames", 600, 1, 10'000'000));
+  options.rate_hz = args.number("rate", 120, 1, 100000);
+  options.static_pose = args.flag("static");
+  const Perturbation p = perturbation_from(args);
+  options.seed = p.seed;
+  const std::string output = args.required("output");
+  const Trial truth = synth::generate(options);
+  Trial trial = truth;
+  for (int g = 0; g < p.ghosts; ++g) trial.labels.push_back("Ghost" + std::to_string(g + 1));
+  trial.samples.clear();
+  Perturbation keep_order = p;
+  keep_order.shuffle = false;
+  Perturber perturber(truth.marker_count(), keep_order);
+  PerturbedFrame frame;
+  for (std::size_t f = 0; f < truth.frame_count(); ++f) {
+    perturber.apply(truth, f, frame);
+    const std::size_t base = trial.samples.size();
+    trial.samples.resize(base + trial.marker_count(), nan_vec());
+    int ghost = 0;
+    for (std::size_t i = 0; i < frame.points.size(); ++i) {
+      const int t = frame.truth[i];
+      const std::size_t column = t >= 0 ? static_cast<std::size_t>(t) : truth.marker_count() + static_cast<std::size_t>(ghost++);
+      trial.samples[base + column] = frame.points[i];
+    }
+  }
+  write_trial(output, trial);
+  out << "wrote " << trial.frame_count() << " frames of " << truth.marker_count() << " markers";
+  if (p.ghosts > 0) out << " and " << p.ghosts << " ghosts";
+  out << " -> " << output << "\n";
+  if (auto model_out = args.get("model-out")) {
+    save_model(*model_out, synth::model());
+    out << "wrote the built-in model -> " << *model_out << "\n";
+  }
+  return kOk;
+}
+
+}  // namespace
+
+int run(int argc, const char* const* argv, std::ostream& out, std::ostream& err) {
+  if (argc < 2) {
+    err << kMainHelp;
+    return kUsage;
+  }
+  const std::string command = argv[1];
+  if (command == "--help" || command == "-h" || command == "help") {
+    out << kMainHelp;
+    return kOk;
+  }
+  struct Command {
+    const char* name;
+    const char* help;
+    std::vector<std::string> options, flags;
+    int (*run)(const Args&, std::ostream&);
+    bool perturb;
+  };
+  const std::vector<Command> commands = {
+      {"calibrate", kCalibrateHelp, {"trial", "parts", "output"}, {}, calibrate_command, false},
+      {"label", kLabelHelp, {"model", "input", "output", "frames"}, {}, label_command, true},
+      {"eval", kEvalHelp, {"model", "trial", "frames"}, {"json"}, eval_command, true},
+      {"synth", kSynthHelp, {"output", "frames", "rate", "model-out"}, {"static"}, synth_command, true},
+  };
+  auto it = std::find_if(commands.begin(), commands.end(),
+                         [&](const Command& c) { return command == c.name; });
+  if (it == commands.end()) {
+    err << "mocap: unknown command \"" << command << "\"\n" << kMainHelp;
+    return kUsage;
+  }
+  if (wants_help(argc, argv)) {
+    out << it->help;
+    if (it->perturb) out << kPerturbHelp;
+    return kOk;
+  }
+  try {
+    const auto expanded = expand_short(argc, argv);
+    const Args args(argc, expanded.data(), 2,
+                    it->perturb ? with(it->options, kPerturbOptions) : it->options, it->flags);
+    if (!args.positional().empty()) {
+      throw UsageError("unexpected argument \"" + args.positional().front() + "\"");
+    }
+    return it->run(args, out);
+  } catch (const UsageError& e) {
+    err << "mocap " << command << ": " << e.what() << "\n";
+    return kUsage;
+  } catch (const std::exception& e) {
+    err << "mocap " << command << ": " << e.what() << "\n";
+    return kFailure;
+  }
+}
+
+int run(int argc, char** argv) { return run(argc, argv, std::cout, std::cerr); }
+
+}  // namespace mocap::tool

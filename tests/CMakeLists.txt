@@ -1,0 +1,27 @@
+find_package(doctest REQUIRED)
+
+add_library(mocap_test_main STATIC test_main.cpp)
+target_link_libraries(mocap_test_main PUBLIC doctest::doctest mocap::common)
+target_compile_definitions(mocap_test_main PUBLIC
+  MOCAP_DATA_DIR="${PROJECT_SOURCE_DIR}/data"
+  MOCAP_MODELS_DIR="${PROJECT_SOURCE_DIR}/models"
+  MOCAP_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
+
+# mocap_add_test(<name> <source> [TIMEOUT seconds]): one doctest executable per unit, registered
+# with CTest under its own name and with a timeout.
+function(mocap_add_test name source)
+  cmake_parse_arguments(ARG "" "TIMEOUT" "" ${ARGN})
+  if(NOT ARG_TIMEOUT)
+    set(ARG_TIMEOUT 120)
+  endif()
+  add_executable(${name} ${source})
+  target_link_libraries(${name} PRIVATE mocap_test_main mocap_warnings)
+  add_test(NAME ${name} COMMAND ${name})
+  set_tests_properties(${name} PROPERTIES TIMEOUT ${ARG_TIMEOUT})
+endfunction()
+
+file(GLOB unit_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/test_*.cpp)
+foreach(src ${unit_tests})
+  get_filename_component(name ${src} NAME_WE)
+  mocap_add_test(${name} ${src})
+endforeach()

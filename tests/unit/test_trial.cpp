@@ -1,0 +1,199 @@
+#include <doctest/doctest.h>
+
+#include <unistd.h>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <string>
+
+#include "mocap/error.hpp"
+#include "mocap/trial.hpp"
+
+namespace fs = std::filesystem;
+using mocap::FrameRange;
+using mocap::Trial;
+
+namespace {
+
+constexpr std::size_t kOpenEnd = FrameRange{}.last;
+
+/// 4 markers, 10 frames, one gap, counted from frame 5 as a file would.
+Trial small_trial() {
+  Trial trial;
+  trial.labels = {"A", "B", "C", "D"};
+  trial.rate_hz = 50;
+  trial.first_frame = 5;
+  for (std::size_t f = 0; f < 10; ++f) {
+    for (std::size_t m = 0; m < 4; ++m) {
+      const auto t = static_cast<double>(f * 4 + m);
+      trial.samples.push_back({t + 0.25, -t, 1000 + t});
+    }
+  }
+  trial.at(3, 2) = mocap::nan_vec();
+  return trial;
+}
+
+/// A directory of its own under the system temp dir, removed at the end of the test.
+struct ScratchDir {
+  fs::path path = fs::temp_directory_path() / ("mocap_test_trial_" + std::to_string(::getpid()));
+  ScratchDir() { fs::create_directories(path); }
+  ~ScratchDir() {
+    std::error_code ignored;
+    fs::remove_all(path, ignored);
+  }
+};
+
+std::string message_of(const std::function<void()>& action) {
+  try {
+    action();
+  } catch (const std::exception& e) {
+    return e.what();
+  }
+  return "";
+}
+
+}  // namespace
+
+TEST_CASE("Trial::find returns the index of a label") {
+  const Trial trial = small_trial();
+  CHECK(trial.find("A") == std::optional<std::size_t>(0));
+  CHECK(trial.find("D") == std::optional<std::size_t>(3));
+  CHECK_FALSE(trial.find("a").has_value());
+  CHECK_FALSE(trial.find("").has_value());
+}
+
+TEST_CASE("FileError names the path, and the offset when known") {
+  CHECK(std::string(mocap::FileError("run.c3d", "bad").what()) == "run.c3d: bad");
+  CHECK(std::string(mocap::FileError("run.c3d", 1234, "bad").what()) ==
+        "run.c3d: offset 1234: bad");
+}
+
+TEST_CASE("parse_frame_range") {
+  SUBCASE("both ends") {
+    const FrameRange r = mocap::parse_frame_range("10:20");
+    CHECK(r.first == 10);
+    CHECK(r.last == 20);
+  }
+  SUBCASE("open end") {
+    const FrameRange r = mocap::parse_frame_range("7:");
+    CHECK(r.first == 7);
+    CHECK(r.last == kOpenEnd);
+  }
+  SUBCASE("open start") {
+    const FrameRange r = mocap::parse_frame_range(":3");
+    CHECK(r.first == 0);
+    CHECK(r.last == 3);
+  }
+  SUBCASE("single frame") {
+    const FrameRange r = mocap::parse_frame_range("42");
+    CHECK(r.first == 42);
+    CHECK(r.last == 42);
+  }
+  SUBCASE("bad input is a UsageError naming the text") {
+    for (const std::string text : {"", ":", "a:b", "1:2:3", "-1:4", "5:2", "1.5", " 3", "3 ",
+                                   "+1:2", "1e3", "99999999999999999999999:"}) {
+      CAPTURE(text);
+      CHECK_THROWS_AS(mocap::parse_frame_range(text), mocap::UsageError);
+      CHECK(message_of([&] { mocap::parse_frame_range(text); }).find("\"" + text + "\"") !=
+            std::string::npos);
+    }
+  }
+}
+
+TEST_CASE("parse_trial_spec") {
+  SUBCASE("path only") {
+    const auto spec = mocap::parse_trial_spec("data/run.trc");
+    CHECK(spec.path == "data/run.trc");
+    CHECK(spec.range.first == 0);
+    CHECK(spec.range.last == kOpenEnd);
+  }
+  SUBCASE("path and range") {
+    const auto spec = mocap::parse_trial_spec("data/run.c3d@100:200");
+    CHECK(spec.path == "data/run.c3d");
+    CHECK(spec.range.first == 100);
+    CHECK(spec.range.last == 200);
+  }
+  SUBCASE("the last @ starts the range") {
+    const auto spec = mocap::parse_trial_spec("lab@home/run@2.c3d@5:");
+    CHECK(spec.path == "lab@home/run@2.c3d");
+    CHECK(spec.range.first == 5);
+    CHECK(spec.range.last == kOpenEnd);
+  }
+  SUBCASE("an @ not followed by a range is part of the path") {
+    const auto spec = mocap::parse_trial_spec("runs@lab/trial.c3d");
+    CHECK(spec.path == "runs@lab/trial.c3d");
+    CHECK(spec.range.last == kOpenEnd);
+    CHECK(mocap::parse_trial_spec("run.trc@").path == "run.trc@");
+    CHECK(mocap::parse_trial_spec("run.trc@x:y").path == "run.trc@x:y");
+  }
+  SUBCASE("single frame") {
+    const auto spec = mocap::parse_trial_spec("run.trc@12");
+    CHECK(spec.path == "run.trc");
+    CHECK(spec.range.first == 12);
+    CHECK(spec.range.last == 12);
+  }
+  SUBCASE("empty text") { CHECK_THROWS_AS(mocap::parse_trial_spec(""), mocap::UsageError); }
+}
+
+TEST_CASE("slice copies a clamped range of frames") {
+  const Trial trial = small_trial();
+  SUBCASE("inner range") {
+    const Trial part = mocap::slice(trial, {2, 4});
+    REQUIRE(part.frame_count() == 3);
+    CHECK(part.labels == trial.labels);
+    CHECK(part.rate_hz == trial.rate_hz);
+    CHECK(part.first_frame == 7);
+    CHECK(part.at(0, 1) == trial.at(2, 1));
+    CHECK_FALSE(part.seen(1, 2));
+    CHECK(part.at(2, 3) == trial.at(4, 3));
+  }
+  SUBCASE("open end clamps to the last frame") {
+    const Trial part = mocap::slice(trial, mocap::parse_frame_range("8:"));
+    CHECK(part.frame_count() == 2);
+    CHECK(mocap::slice(trial, {5, 500}).frame_count() == 5);
+    CHECK(mocap::slice(trial, FrameRange{}).samples.size() == trial.samples.size());
+  }
+  SUBCASE("empty ranges throw") {
+    CHECK_THROWS_AS(mocap::slice(trial, {10, 12}), mocap::Error);
+    CHECK_THROWS_AS(mocap::slice(trial, {4, 3}), mocap::Error);
+    CHECK_THROWS_AS(mocap::slice(Trial{}, FrameRange{}), mocap::Error);
+  }
+}
+
+TEST_CASE("read_trial and write_trial choose the format by extension") {
+  ScratchDir dir;
+  const Trial trial = small_trial();
+  for (const std::string name : {"a.trc", "b.TRC", "c.c3d", "d.C3d"}) {
+    CAPTURE(name);
+    const std::string path = (dir.path / name).string();
+    mocap::write_trial(path, trial);
+    std::ifstream in(path, std::ios::binary);
+    char first = 0;
+    in.get(first);
+    // A TRC starts with "PathFileType"; a C3D with its parameter block pointer.
+    CHECK((first == 'P') == (name[2] == 't' || name[2] == 'T'));
+    const Trial back = mocap::read_trial(path);
+    CHECK(back.labels == trial.labels);
+    CHECK(back.first_frame == trial.first_frame);
+    CHECK(back.rate_hz == doctest::Approx(trial.rate_hz));
+    REQUIRE(back.samples.size() == trial.samples.size());
+    for (std::size_t i = 0; i < trial.samples.size(); ++i) {
+      CAPTURE(i);
+      CHECK(mocap::is_finite(back.samples[i]) == mocap::is_finite(trial.samples[i]));
+      if (!mocap::is_finite(trial.samples[i])) continue;
+      CHECK(mocap::distance(back.samples[i], trial.samples[i]) < 1e-4);
+    }
+  }
+}
+
+TEST_CASE("unknown or missing extensions are a FileError naming them") {
+  const Trial trial = small_trial();
+  CHECK_THROWS_AS(mocap::read_trial("run.csv"), mocap::FileError);
+  CHECK(message_of([] { mocap::read_trial("run.csv"); }).find(".csv") != std::string::npos);
+  CHECK(message_of([&] { mocap::write_trial("out.Json", trial); }).find(".json") !=
+        std::string::npos);
+  CHECK_THROWS_AS(mocap::read_trial("dir.v2/run"), mocap::FileError);
+  CHECK_THROWS_AS(mocap::read_trial("/nonexistent/run.trc"), mocap::FileError);
+  CHECK_THROWS_AS(mocap::read_trial("/nonexistent/run.c3d"), mocap::FileError);
+}
