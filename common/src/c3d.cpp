@@ -221,16 +221,19 @@ void ParameterSection::parse_parameter(const FileBytes& bytes, int group_id, std
   Parameter parameter;
   parameter.group_id = group_id;
   parameter.name = std::move(name);
+  // Groups usually come first, which lets errors name the group; parse() fills in the rest.
+  const auto group = groups_.find(group_id);
+  if (group != groups_.end()) parameter.group = group->second;
   const int type = bytes.i8(body);
   if (type != -1 && type != 1 && type != 2 && type != 4) {
-    bytes.fail(body, "parameter " + parameter.name + " has unknown type " + std::to_string(type) +
-                         " (expected -1, 1, 2 or 4)");
+    bytes.fail(body, "parameter " + parameter.full_name() + " has unknown type " +
+                         std::to_string(type) + " (expected -1, 1, 2 or 4)");
   }
   parameter.type = static_cast<ParameterType>(type);
   const std::size_t dimension_count = bytes.u8(body + 1);
   if (dimension_count > kMaxDimensions) {
-    bytes.fail(body + 1, "parameter " + parameter.name + " has " + std::to_string(dimension_count) +
-                             " dimensions (at most 7)");
+    bytes.fail(body + 1, "parameter " + parameter.full_name() + " has " +
+                             std::to_string(dimension_count) + " dimensions (at most 7)");
   }
   for (std::size_t i = 0; i < dimension_count; ++i) {
     parameter.dimensions.push_back(bytes.u8(body + 2 + i));
@@ -239,7 +242,7 @@ void ParameterSection::parse_parameter(const FileBytes& bytes, int group_id, std
   // Validating the declared size against the file keeps a corrupt dimension from turning into
   // an enormous allocation later.
   const std::size_t data_size = parameter.element_count() * parameter.element_size();
-  bytes.require(parameter.data_offset, data_size, "the data of parameter " + parameter.name);
+  bytes.require(parameter.data_offset, data_size, "the data of parameter " + parameter.full_name());
   parameters_.push_back(std::move(parameter));
 }
 
@@ -327,9 +330,8 @@ std::size_t locate_parameters(FileBytes& bytes, Info& info) {
   bytes.require(0, kBlockSize, "the 512-byte header block");
   const std::uint8_t key = bytes.u8(1);
   if (key != kPointDataKey) {
-    bytes.fail(1, "not a C3D file: header byte 2 is " + std::to_string(key) +
-                      " instead of 80 "
-                      "(0x50)");
+    bytes.fail(1, "not a C3D file: the second byte is " + std::to_string(key) +
+                      " instead of 80 (0x50, 3-D point data)");
   }
   const std::size_t parameter_block = bytes.u8(0);
   if (parameter_block < 2) {
@@ -376,9 +378,7 @@ double resolve_scale(const FileBytes& bytes, const ParameterSection& parameters,
   double scale = optional_number(bytes, parameters, "SCALE").value_or(0.0);
   if (scale == 0 || !std::isfinite(scale)) scale = header.scale;
   if (scale == 0 || !std::isfinite(scale)) {
-    bytes.fail(kHeaderScale, "point scale " + std::to_string(scale) +
-                                 " is neither in the header "
-                                 "nor in POINT:SCALE");
+    bytes.fail(kHeaderScale, "no usable point scale: header and POINT:SCALE are 0 or not finite");
   }
   return scale;
 }
@@ -678,15 +678,13 @@ float choose_scale(const Trial& trial, const WriteOptions& options, const std::s
 WriteLayout plan_layout(const Trial& trial, const WriteOptions& options, const std::string& name) {
   WriteLayout layout;
   layout.frame_count = trial.frame_count();
-  if (trial.first_frame < 1 || static_cast<std::size_t>(trial.first_frame) > kMaxWord) {
+  if (trial.first_frame < 0 || static_cast<std::size_t>(trial.first_frame) > kMaxWord) {
     throw FileError(name, "first frame " + std::to_string(trial.first_frame) +
-                              " does not fit a C3D header (1 to 65535)");
+                              " does not fit a C3D header (0 to 65535)");
   }
   layout.first_frame = static_cast<std::size_t>(trial.first_frame);
   if (trial.marker_count() > kMaxWord) {
-    throw FileError(name, std::to_string(trial.marker_count()) +
-                              " markers exceed the 65535 a "
-                              "C3D file can hold");
+    throw FileError(name, std::to_string(trial.marker_count()) + " markers exceed 65535");
   }
   if (options.analog_values_per_frame < 0 ||
       static_cast<std::size_t>(options.analog_values_per_frame) > kMaxWord) {
@@ -756,8 +754,9 @@ std::vector<std::uint8_t> parameter_section(const Trial& trial, const WriteLayou
 
 void write_header(ByteWriter& out, const Trial& trial, const WriteLayout& layout,
                   std::size_t data_start_block) {
-  const std::size_t last_frame =
-      std::min(layout.first_frame + layout.frame_count, kMaxWord + 1) - 1;
+  // One below the first frame says "no frames"; past 65535 the reader turns to POINT:FRAMES.
+  const std::size_t end_frame = std::min(layout.first_frame + layout.frame_count, kMaxWord + 1);
+  const std::size_t last_frame = end_frame == 0 ? kMaxWord : end_frame - 1;
   out.u8(2);
   out.u8(kPointDataKey);
   out.u16(static_cast<std::uint16_t>(trial.marker_count()));
@@ -776,8 +775,7 @@ std::int16_t to_integer_step(double coordinate, float scale, const std::string& 
   const double steps = std::round(coordinate / static_cast<double>(scale));
   if (std::abs(steps) > 32767) {
     throw FileError(name, "coordinate " + std::to_string(coordinate) +
-                              " mm does not fit integer "
-                              "storage with scale " +
+                              " mm does not fit integer storage with scale " +
                               std::to_string(scale));
   }
   return static_cast<std::int16_t>(steps);

@@ -16,6 +16,9 @@ namespace {
 struct Observations {
   std::size_t markers = 0;
   std::vector<Vec3> samples;  // frame-major
+  /// Per frame: 1 / frames of its trial, so that every trial weighs the same in the template
+  /// (a long static trial must not drown a short range-of-motion trial).
+  std::vector<double> weight;
 
   std::size_t frames() const { return markers ? samples.size() / markers : 0; }
   const Vec3& at(std::size_t f, int m) const {
@@ -42,6 +45,7 @@ Observations gather(const std::vector<std::string>& labels,
       if (std::find(labels.begin(), labels.end(), l) == labels.end()) ignored.insert(l);
     }
     for (std::size_t f = 0; f < t.frame_count(); ++f) {
+      obs.weight.push_back(1.0 / static_cast<double>(t.frame_count()));
       for (std::size_t m = 0; m < labels.size(); ++m) {
         Vec3 v = nan_vec();
         if (column[m] >= 0 && t.seen(f, static_cast<std::size_t>(column[m]))) {
@@ -63,15 +67,16 @@ Observations gather(const std::vector<std::string>& labels,
 }
 
 struct Stats {
-  double sum = 0, min = INFINITY, max = -INFINITY;
+  double sum = 0, weight = 0, min = INFINITY, max = -INFINITY;
   std::size_t n = 0;
-  void add(double v) {
-    sum += v;
+  void add(double v, double w) {
+    sum += v * w;
+    weight += w;
     min = std::min(min, v);
     max = std::max(max, v);
     ++n;
   }
-  double mean() const { return n ? sum / static_cast<double>(n) : 0; }
+  double mean() const { return weight > 0 ? sum / weight : 0; }
   double half_range() const { return n ? std::max(max - mean(), mean() - min) : 0; }
 };
 
@@ -79,7 +84,7 @@ Stats distance_stats(const Observations& obs, int a, int b) {
   Stats s;
   for (std::size_t f = 0; f < obs.frames(); ++f) {
     const Vec3 &pa = obs.at(f, a), &pb = obs.at(f, b);
-    if (is_finite(pa) && is_finite(pb)) s.add(distance(pa, pb));
+    if (is_finite(pa) && is_finite(pb)) s.add(distance(pa, pb), obs.weight[f]);
   }
   return s;
 }
@@ -124,7 +129,7 @@ void fit_template(const Observations& obs, Part& part) {
   for (auto& p : part.shape) p = p - c0;
   for (int iteration = 0; iteration < 4; ++iteration) {
     std::vector<Vec3> sum(n);
-    std::vector<std::size_t> count(n, 0);
+    std::vector<double> count(n, 0);
     for (std::size_t f = 0; f < obs.frames(); ++f) {
       Pose pose;
       if (!frame_pose(obs, f, part, pose)) continue;
@@ -132,11 +137,11 @@ void fit_template(const Observations& obs, Part& part) {
       for (std::size_t s = 0; s < n; ++s) {
         const Vec3& p = obs.at(f, part.markers[s]);
         if (!is_finite(p)) continue;
-        sum[s] += back * (p - pose.translation);
-        ++count[s];
+        sum[s] += (back * (p - pose.translation)) * obs.weight[f];
+        count[s] += obs.weight[f];
       }
     }
-    for (std::size_t s = 0; s < n; ++s) part.shape[s] = sum[s] / static_cast<double>(count[s]);
+    for (std::size_t s = 0; s < n; ++s) part.shape[s] = sum[s] / count[s];
     const Vec3 c = centroid(part.shape);
     for (auto& p : part.shape) p = p - c;
   }

@@ -19,6 +19,10 @@ void Scorer::add(const Labeling& labeling, const std::vector<int>& truth,
                  const std::vector<Vec3>& removed, double micros) {
   ++result_.frames;
   micros_.push_back(micros);
+  result_.stage_us_mean.table_us += labeling.times.table_us;
+  result_.stage_us_mean.search_us += labeling.times.search_us;
+  result_.stage_us_mean.select_us += labeling.times.select_us;
+  result_.select_nodes_max = std::max(result_.select_nodes_max, labeling.select_nodes);
   part_seen_.assign(model_.parts.size(), false);
   // Which label did each input point get?
   auto& given = given_;
@@ -69,6 +73,9 @@ EvalResult Scorer::finish() {
   EvalResult r = result_;
   r.estimated_rms_mm = r.estimated ? std::sqrt(estimated_sq_ / double(r.estimated)) : 0;
   if (!micros_.empty()) {
+    const double frames = double(micros_.size());
+    r.stage_us_mean = {r.stage_us_mean.table_us / frames, r.stage_us_mean.search_us / frames,
+                       r.stage_us_mean.select_us / frames};
     double sum = 0;
     for (double v : micros_) sum += v;
     r.us_per_frame_mean = sum / double(micros_.size());
@@ -130,6 +137,11 @@ nlohmann::json to_json(const EvalResult& r) {
           {"estimated_rms_mm", r.estimated_rms_mm},
           {"us_per_frame_mean", r.us_per_frame_mean},
           {"us_per_frame_p99", r.us_per_frame_p99},
+          {"stage_us_mean",
+           {{"table", r.stage_us_mean.table_us},
+            {"search", r.stage_us_mean.search_us},
+            {"select", r.stage_us_mean.select_us}}},
+          {"select_nodes_max", r.select_nodes_max},
           {"per_part", parts}};
 }
 

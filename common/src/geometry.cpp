@@ -144,6 +144,45 @@ Pose fit_rigid(const Vec3* from, const Vec3* to, std::size_t n) {
   return pose;
 }
 
+namespace {
+
+/// Columns: unit first edge, in-plane normal to it, triangle normal.
+Mat3 triangle_frame(const Vec3* t) {
+  const Vec3 e1 = t[1] - t[0], n = cross(e1, t[2] - t[0]);
+  const Vec3 x = e1 / norm(e1), z = n / norm(n), y = cross(z, x);
+  Mat3 f;
+  f.m = {x.x, y.x, z.x, x.y, y.y, z.y, x.z, y.z, z.z};
+  return f;
+}
+
+}  // namespace
+
+Pose fit_triangle(const Vec3* from, const Vec3* to) {
+  // Three points are coplanar, so the least-squares rotation maps one plane onto the other and
+  // then turns within it by the 2-D Procrustes angle, which has a closed form.
+  const Mat3 frames = triangle_frame(to) * triangle_frame(from).transposed();
+  const Vec3 cf = (from[0] + from[1] + from[2]) / 3.0, ct = (to[0] + to[1] + to[2]) / 3.0;
+  const Vec3 n = cross(to[1] - to[0], to[2] - to[0]);
+  const Vec3 axis = n / norm(n);
+  double s = 0, c = 0;
+  for (int i = 0; i < 3; ++i) {
+    const Vec3 a = frames * (from[i] - cf), b = to[i] - ct;
+    s += dot(cross(a, b), axis);
+    c += dot(a, b);
+  }
+  const double len = std::sqrt(s * s + c * c);
+  Pose pose;
+  pose.rotation = frames;
+  if (len > 0) {
+    const double half = 0.5 * std::atan2(s, c);
+    const Quat q{std::cos(half), axis.x * std::sin(half), axis.y * std::sin(half),
+                 axis.z * std::sin(half)};
+    pose.rotation = to_matrix(q) * frames;
+  }
+  pose.translation = ct - pose.rotation * cf;
+  return pose;
+}
+
 double rms_residual(const Pose& pose, const Vec3* from, const Vec3* to, std::size_t n) {
   if (n == 0) return 0;
   double sum = 0;

@@ -88,7 +88,10 @@ void place_from_seed(const Part& part, const Cloud& cloud, const SeedTriangle& s
   c.positions[a] = cloud.points[p];
   c.positions[b] = cloud.points[q];
   c.positions[cs] = cloud.points[r];
-  fit_observed(part, c);
+  const Vec3 from[3] = {part.shape[a], part.shape[b], part.shape[cs]};
+  const Vec3 to[3] = {c.positions[a], c.positions[b], c.positions[cs]};
+  c.pose = fit_triangle(from, to);
+  c.residual_mm = rms_residual(c.pose, from, to, 3);
   bool grew = false;
   for (std::size_t s = 0; s < n; ++s) {
     if (c.points[s] >= 0) continue;
@@ -135,6 +138,13 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
   const std::size_t n = part.size();
   const std::size_t seeds = std::min(options.max_seeds, part.seeds.size());
   for (std::size_t k = 0; k < seeds; ++k) {
+    // Later seeds exist for when earlier ones are occluded; once some placement holds every
+    // marker of the part, they can only find it again.
+    bool complete = false;
+    for (std::size_t i = 0; i < out.size() && !complete; ++i) {
+      complete = out[i].observed == static_cast<int>(n);
+    }
+    if (complete) break;
     const SeedTriangle& seed = part.seeds[k];
     const double dab = part.dist(seed.a, seed.b), tab = part.tol(seed.a, seed.b);
     const double dac = part.dist(seed.a, seed.c), tac = part.tol(seed.a, seed.c);

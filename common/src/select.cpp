@@ -39,7 +39,11 @@ double exemplar_penalty(const PartLink& link, const Candidate& c, const Vec3& at
   if (link.exemplars.empty()) return 0;
   const Vec3 local = c.pose.rotation.transposed() * (at - c.pose.translation);
   double best = INFINITY;
-  for (const auto& e : link.exemplars) best = std::min(best, squared_distance(local, e));
+  constexpr double kFree = kLinkAllowanceMm * kLinkAllowanceMm;
+  for (const auto& e : link.exemplars) {
+    best = std::min(best, squared_distance(local, e));
+    if (best <= kFree) return 0;
+  }
   const double excess = std::max(0.0, std::sqrt(best) - kLinkAllowanceMm) / kLinkScaleMm;
   return kLinkPenaltyCap * std::min(1.0, excess * excess);
 }
@@ -47,6 +51,8 @@ double exemplar_penalty(const PartLink& link, const Candidate& c, const Vec3& at
 std::size_t uz(int v) { return static_cast<std::size_t>(v); }
 
 /// Branch and bound over the parts' candidates; all state lives in the scratch buffers.
+/// Pairwise terms between linked parts (broken link ranges, labeling-element penalties) are
+/// computed once per candidate pair before the search, so a node costs table look-ups only.
 class Chooser {
  public:
   Chooser(const Model& model, const std::vector<const CandidateSet*>& sets,
@@ -56,8 +62,7 @@ class Chooser {
     const std::size_t parts = model.parts.size();
     s_.order.clear();
     for (std::size_t p = 0; p < parts; ++p) {
-      if (sets[p] && !sets[p]->empty() && model.parts[p].rigid())
-        s_.order.push_back(static_cast<int>(p));
+      if (sets[p] && !sets[p]->empty() && model.parts[p].rigid()) s_.order.push_back(static_cast<int>(p));
     }
     // Fewest candidates first: small branching near the root prunes most.
     std::stable_sort(s_.order.begin(), s_.order.end(),
@@ -70,6 +75,7 @@ class Chooser {
     s_.chosen.assign(parts, -1);
     s_.best.assign(parts, -1);
     s_.owner.assign(points, -1);
+    build_pair_terms();
   }
 
   std::size_t run() {
@@ -98,40 +104,78 @@ class Chooser {
     }
   }
 
-  /// Link distance ranges to the chosen parts; false if one is broken.
-  bool ranges_hold(int part, const Candidate& c) const {
-    for (int ri : s_.ranges_by_part[uz(part)]) {
+  /// Penalty of the pair (candidate i of part a, candidate j of part b), +inf if a link range
+  /// between them is broken.
+  double pair_term(int a, int i, int b, int j) const {
+    const Candidate &ca = cand(a, i), &cb = cand(b, j);
+    for (int ri : s_.ranges_by_part[uz(a)]) {
       const LinkRange& r = model_.link_ranges[uz(ri)];
-      const int other = model_.marker_part[uz(r.b)];
-      const int j = s_.chosen[uz(other)];
-      if (j < 0) continue;
-      const Vec3& pa = c.positions[uz(model_.marker_slot[uz(r.a)])];
-      const Vec3& pb = cand(other, j).positions[uz(model_.marker_slot[uz(r.b)])];
-      const double d = distance(pa, pb);
-      if (!(d >= r.min_mm && d <= r.max_mm)) return false;
+      if (model_.marker_part[uz(r.b)] != b) continue;
+      const double d = distance(ca.positions[uz(model_.marker_slot[uz(r.a)])],
+                                cb.positions[uz(model_.marker_slot[uz(r.b)])]);
+      if (!(d >= r.min_mm && d <= r.max_mm)) return INFINITY;
     }
-    return true;
-  }
-
-  /// Labeling-element penalties between this candidate and the chosen parts, both directions:
-  /// where does each link marker fall in the frame of the part that names it?
-  double link_penalty(int part, const Candidate& c) const {
     double penalty = 0;
-    const Part& self = model_.parts[uz(part)];
-    for (const auto& link : self.links) {
-      const int j = s_.chosen[uz(link.other_part)];
-      if (j >= 0) penalty += exemplar_penalty(link, c, cand(link.other_part, j).positions[uz(link.other_slot)]);
+    for (const auto& link : model_.parts[uz(a)].links) {
+      if (link.other_part == b) penalty += exemplar_penalty(link, ca, cb.positions[uz(link.other_slot)]);
     }
-    for (std::size_t q = 0; q < model_.parts.size(); ++q) {
-      const int j = s_.chosen[q];
-      if (j < 0) continue;
-      for (const auto& link : model_.parts[q].links) {
-        if (link.other_part == part) {
-          penalty += exemplar_penalty(link, cand(static_cast<int>(q), j), c.positions[uz(link.other_slot)]);
-        }
-      }
+    for (const auto& link : model_.parts[uz(b)].links) {
+      if (link.other_part == a) penalty += exemplar_penalty(link, cb, ca.positions[uz(link.other_slot)]);
     }
     return penalty;
+  }
+
+  void build_pair_terms() {
+    const std::size_t parts = model_.parts.size();
+    s_.pair_index.assign(parts * parts, -1);
+    s_.pair_parts.clear();
+    std::size_t used = 0;
+    for (std::size_t a = 0; a < parts; ++a) {
+      for (std::size_t b = 0; b < parts; ++b) {
+        if (a == b || !sets_[a] || !sets_[b] || sets_[a]->empty() || sets_[b]->empty()) continue;
+        if (!linked(static_cast<int>(a), static_cast<int>(b))) continue;
+        const std::size_t na = sets_[a]->size(), nb = sets_[b]->size();
+        if (s_.pair_terms.size() < used + na * nb) s_.pair_terms.resize(used + na * nb);
+        s_.pair_index[a * parts + b] = static_cast<int>(used);
+        for (std::size_t i = 0; i < na; ++i) {
+          for (std::size_t j = 0; j < nb; ++j) {
+            s_.pair_terms[used + i * nb + j] =
+                pair_term(static_cast<int>(a), static_cast<int>(i), static_cast<int>(b), static_cast<int>(j));
+          }
+        }
+        used += na * nb;
+        s_.pair_parts.push_back({static_cast<int>(a), static_cast<int>(b)});
+      }
+    }
+  }
+
+  bool linked(int a, int b) const {
+    for (int ri : s_.ranges_by_part[uz(a)]) {
+      if (model_.marker_part[uz(model_.link_ranges[uz(ri)].b)] == b) return true;
+    }
+    for (const auto& link : model_.parts[uz(a)].links) {
+      if (link.other_part == b) return true;
+    }
+    for (const auto& link : model_.parts[uz(b)].links) {
+      if (link.other_part == a) return true;
+    }
+    return false;
+  }
+
+  /// Sum of pair terms of candidate i of `part` with every chosen linked part. Each pair's term
+  /// is complete in both directions' tables; the part chosen later reads it, so it counts once.
+  double pair_cost(int part, int i) const {
+    const std::size_t parts = model_.parts.size();
+    double cost = 0;
+    for (std::size_t q = 0; q < parts; ++q) {
+      const int j = s_.chosen[q];
+      if (j < 0) continue;
+      const int at = s_.pair_index[uz(part) * parts + q];
+      if (at < 0) continue;
+      cost += s_.pair_terms[uz(at) + uz(i) * sets_[q]->size() + uz(j)];
+      if (!std::isfinite(cost)) return cost;
+    }
+    return cost;
   }
 
   void dfs(std::size_t k, double score) {
@@ -148,9 +192,9 @@ class Chooser {
     for (std::size_t i = 0; i < set.size() && nodes_ < max_nodes_; ++i) {
       if (score + sc[i] + s_.bound[k + 1] <= best_score_ + 1e-9) continue;
       const Candidate& c = set[i];
-      if (!points_free(c) || !ranges_hold(part, c)) continue;
-      const double gain = sc[i] - link_penalty(part, c);
-      if (score + gain + s_.bound[k + 1] <= best_score_ + 1e-9) continue;
+      if (!points_free(c)) continue;
+      const double gain = sc[i] - pair_cost(part, static_cast<int>(i));
+      if (!std::isfinite(gain) || score + gain + s_.bound[k + 1] <= best_score_ + 1e-9) continue;
       claim(c, part);
       s_.chosen[uz(part)] = static_cast<int>(i);
       dfs(k + 1, score + gain);
@@ -199,51 +243,40 @@ bool place_loose(const Model& model, const Cloud& cloud, int part_index, SelectS
   int best[2] = {-1, -1};
   double best_cost = std::numeric_limits<double>::infinity();
   int best_count = 0;
-  // Per marker, the feasible points; then the best joint choice (pairs must keep their distance).
-  auto cost_of = [&](std::size_t slot, std::size_t point) {
-    if (s.owner[point] >= 0 || !is_finite(cloud.points[point])) {
-      return std::numeric_limits<double>::infinity();
-    }
-    return link_cost(model, s, out, part.markers[slot], cloud.points[point]);
-  };
-  if (n == 1) {
+  // Per marker, the cost of every free point; then the best joint choice: both markers (at
+  // their distance) before one, lower cost first.
+  auto& cost = s.loose_cost;
+  cost.assign(n * cloud.size, std::numeric_limits<double>::infinity());
+  for (std::size_t slot = 0; slot < n; ++slot) {
     for (std::size_t i = 0; i < cloud.size; ++i) {
-      const double c = cost_of(0, i);
-      if (c < best_cost) {
-        best_cost = c;
-        best[0] = static_cast<int>(i);
-        best_count = 1;
-      }
+      if (s.owner[i] >= 0 || !is_finite(cloud.points[i])) continue;
+      cost[slot * cloud.size + i] = link_cost(model, s, out, part.markers[slot], cloud.points[i]);
     }
-  } else {
+  }
+  auto consider = [&](int count, double c, int p0, int p1) {
+    if (count > best_count || (count == best_count && c < best_cost)) {
+      best_count = count;
+      best_cost = c;
+      best[0] = p0;
+      best[1] = p1;
+    }
+  };
+  for (std::size_t slot = 0; slot < n; ++slot) {
+    for (std::size_t i = 0; i < cloud.size; ++i) {
+      const double c = cost[slot * cloud.size + i];
+      if (std::isfinite(c)) consider(1, c, slot == 0 ? static_cast<int>(i) : -1, slot == 1 ? static_cast<int>(i) : -1);
+    }
+  }
+  if (n == 2) {
     const double d = part.dist(0, 1), tol = part.tol(0, 1);
     for (std::size_t i = 0; i < cloud.size; ++i) {
-      const double ci = cost_of(0, i);
-      if (std::isfinite(ci) && (best_count < 1 || (best_count == 1 && ci < best_cost))) {
-        best_cost = ci;
-        best[0] = static_cast<int>(i);
-        best[1] = -1;
-        best_count = 1;
-      }
+      const double ci = cost[i];
+      if (!std::isfinite(ci)) continue;
       for (std::size_t j = 0; j < cloud.size; ++j) {
-        if (j == i) continue;
-        const double cj = cost_of(1, j);
-        if (!std::isfinite(cj)) continue;
-        if (best_count < 1 || (best_count == 1 && cj < best_cost && best[0] < 0)) {
-          best_cost = cj;
-          best[0] = -1;
-          best[1] = static_cast<int>(j);
-          best_count = 1;
-        }
-        if (!std::isfinite(ci)) continue;
+        const double cj = cost[cloud.size + j];
+        if (j == i || !std::isfinite(cj)) continue;
         if (std::abs(distance(cloud.points[i], cloud.points[j]) - d) > tol) continue;
-        const double c = ci + cj;
-        if (best_count < 2 || c < best_cost) {
-          best_cost = c;
-          best[0] = static_cast<int>(i);
-          best[1] = static_cast<int>(j);
-          best_count = 2;
-        }
+        consider(2, ci + cj, static_cast<int>(i), static_cast<int>(j));
       }
     }
   }

@@ -168,80 +168,81 @@ struct Layout {
 };
 
 // clang-format off
-const Layout kLayout = {
+constexpr Layout kLayout = {
     // head
-    {{{"Head.Top", 178, 71, 11},
-      {"Head.FrontR", -32, 27, 12},
-      {"Head.FrontL", 61, 32, 18},
-      {"Head.BackL", 138, 2, 14}}},
+    {{{"Head.Top", 178, 69, 13},
+      {"Head.FrontR", -40, 34, 18},
+      {"Head.FrontL", 50, 26, 18},
+      {"Head.BackL", 132, -4, 11}}},
     // torso (origin L5/S1)
-    {{{"C7", {-53, 16, 456}, {-0.6, 0, 0.8}, 13},
-      {"CLAV", {65, 25, 392}, {0.85, 0, 0.5}, 16},
-      {"STRN", {130, -3, 293}, {1, 0, 0}, 18},
-      {"R.Acromion", {-10, -190, 405}, {0, -0.2, 1}, 16},
-      {"L.Clavicle", {6, 88, 411}, {0.3, 0, 1}, 11},
-      {"R.Scapula", {-106, -63, 285}, {-1, -0.2, 0}, 18}}},
+    {{{"C7", {-66, -5, 451}, {-0.6, 0, 0.8}, 11},
+      {"CLAV", {50, 1, 385}, {0.85, 0, 0.5}, 11},
+      {"STRN", {133, -5, 302}, {1, 0, 0}, 11},
+      {"R.Acromion", {-13, -192, 414}, {0, -0.2, 1}, 11},
+      {"L.Clavicle", {5, 80, 425}, {0.3, 0, 1}, 11},
+      {"R.Scapula", {-100, -68, 263}, {-1, -0.2, 0}, 12}}},
     // pelvis (origin midway between the hip joint centres)
-    {{{"R.IliacCrest", {-9, -109, 78}, {-0.1, -0.7, 0.7}, 11},
-      {"L.IliacCrest", {6, 136, 52}, {0.1, 0.75, 0.65}, 11},
-      {"R.ASIS", {60, -123, 64}, {1, -0.2, 0.1}, 18},
-      {"Sacrum", {-80, 23, 109}, {-1, 0, 0.2}, 11}}},
+    {{{"R.IliacCrest", {0, -122, 108}, {-0.1, -0.7, 0.7}, 11},
+      {"L.IliacCrest", {10, 118, 100}, {0.1, 0.75, 0.65}, 11},
+      {"R.ASIS", {65, -115, 70}, {1, -0.2, 0.1}, 18},
+      {"Sacrum", {-95, 12, 85}, {-1, 0, 0.2}, 15}}},
     // right side
-    {{{{"R.Deltoid", 0.29, 66, 15},
-       {"R.ArmFront", 0.44, 0, 18},
-       {"R.ArmBack", 0.85, 155, 11},
-       {"R.Elbow", 1.00, 90, 12}}},
-     {{{"R.ForearmUp", 0.10, 157, 11},
-       {"R.ForearmLat", 0.42, 60, 18},
-       {"R.WristRad", 0.96, 17, 12},
-       {"R.WristUln", 0.97, 150, 11}}},
-     {{{"R.ThighUp", 0.40, 99, 15},
-       {"R.ThighFront", 0.61, 17, 11},
-       {"R.ThighBack", 0.79, 130, 11},
+    {{{{"R.Deltoid", 0.31, 60, 18},
+       {"R.ArmFront", 0.46, -10, 15},
+       {"R.ArmBack", 0.85, 161, 11},
+       {"R.Elbow", 1.00, 90, 18}}},
+     {{{"R.ForearmUp", 0.10, 194, 14},
+       {"R.ForearmLat", 0.43, 114, 11},
+       {"R.WristRad", 0.97, 30, 11},
+       {"R.WristUln", 1.00, 155, 16}}},
+     {{{"R.ThighUp", 0.40, 89, 11},
+       {"R.ThighFront", 0.61, 20, 11},
+       {"R.ThighBack", 0.78, 137, 11},
        {"R.Knee", 1.00, 90, 18}}},
-     {{{"R.Shin", 0.56, -20, 18},
-       {"R.Calf", 0.71, 135, 18}}},
-     {{{"R.Ankle", {-33, 28, -19}, {0, 1, 0}, 12},
-       {"R.Heel", {-71, -1, -37}, {-1, 0, 0}, 15},
-       {"R.Toe", {132, -10, -49}, {0.2, 0, 1}, 18}}}},
+     {{{"R.Shin", 0.53, 23, 18},
+       {"R.Calf", 0.72, 134, 18}}},
+     {{{"R.Ankle", {-20, 42, -4}, {0, 1, 0}, 18},
+       {"R.Heel", {-70, 13, -33}, {-1, 0, 0}, 11},
+       {"R.Toe", {131, -14, -45}, {0.2, 0, 1}, 18}}}},
     // left side
-    {{{{"L.Deltoid", 0.45, 104, 18},
-       {"L.ArmFront", 0.75, 49, 11},
-       {"L.ArmBack", 0.74, 133, 11},
-       {"L.Elbow", 1.00, 90, 18}}},
-     {{{"L.ForearmUp", 0.33, 139, 14},
-       {"L.ForearmLat", 0.54, 110, 16},
-       {"L.WristRad", 0.85, 5, 18},
-       {"L.WristUln", 0.90, 180, 17}}},
-     {{{"L.ThighUp", 0.50, 81, 11},
-       {"L.ThighFront", 0.59, -8, 13},
-       {"L.ThighBack", 0.70, 179, 18},
-       {"L.Knee", 1.00, 90, 18}}},
-     {{{"L.Shin", 0.68, 12, 13},
-       {"L.Calf", 0.57, 129, 18}}},
-     {{{"L.Ankle", {-21, 43, -9}, {0, 1, 0}, 11},
-       {"L.Heel", {-38, 13, -9}, {-1, 0.2, 0}, 12},
-       {"L.Toe", {119, -1, -59}, {0.1, 0.2, 1}, 11}}}},
+    {{{{"L.Deltoid", 0.45, 123, 13},
+       {"L.ArmFront", 0.71, 31, 17},
+       {"L.ArmBack", 0.75, 153, 16},
+       {"L.Elbow", 1.00, 90, 14}}},
+     {{{"L.ForearmUp", 0.27, 148, 11},
+       {"L.ForearmLat", 0.47, 117, 13},
+       {"L.WristRad", 0.85, -9, 16},
+       {"L.WristUln", 0.92, 175, 18}}},
+     {{{"L.ThighUp", 0.54, 76, 11},
+       {"L.ThighFront", 0.59, -7, 11},
+       {"L.ThighBack", 0.71, 181, 18},
+       {"L.Knee", 1.00, 90, 17}}},
+     {{{"L.Shin", 0.71, 30, 18},
+       {"L.Calf", 0.56, 129, 11}}},
+     {{{"L.Ankle", {-20, 33, -15}, {0, 1, 0}, 11},
+       {"L.Heel", {-58, 15, -28}, {-1, 0.2, 0}, 11},
+       {"L.Toe", {121, -5, -55}, {0.1, 0.2, 1}, 11}}}},
 };
 // clang-format on
 
-/// Links: markers of a neighbouring part that sit at (nearly) constant distance from this part's
-/// markers. The knee and elbow markers lie on the flexion axis, so their distances do not change
-/// at all; the iliac crest, shoulder and C7 markers sit on the far side of the joint from the
-/// child segment, so swinging it changes their distances only to second order.
-const std::array<std::vector<const char*>, kPartCount> kLinks = {{
-    {"C7"},            // head
-    {},                // torso
-    {},                // pelvis
-    {"R.Acromion"},    // r_upper_arm
-    {"R.Elbow"},       // r_forearm
-    {"L.Clavicle"},    // l_upper_arm
-    {"L.Elbow"},       // l_forearm
-    {"R.IliacCrest"},  // r_thigh
-    {"R.Knee"},        // r_shank
-    {"L.IliacCrest"},  // l_thigh
-    {"L.Knee"},        // l_shank
-}};
+/// Each part's link: the marker of a neighbouring part whose distance to this part's markers
+/// stays (nearly) constant. The knee and elbow markers lie on the flexion axis, so their distances
+/// to the shank or forearm do not change at all. The iliac crest, shoulder, C7 and sacrum markers
+/// sit across the joint from the part's markers, so turning the joint changes those distances only
+/// to second order (about 15 mm at most over the gait cycle).
+constexpr std::array<const char*, kPartCount> kLinks = {
+    "C7",            // head
+    "Sacrum",        // torso
+    nullptr,         // pelvis: the root, nothing of another part sits close to it
+    "R.Acromion",    // r_upper_arm
+    "R.Elbow",       // r_forearm
+    "L.Clavicle",    // l_upper_arm
+    "L.Elbow",       // l_forearm
+    "R.IliacCrest",  // r_thigh
+    "R.Knee",        // r_shank
+    "L.IliacCrest",  // l_thigh
+    "L.Knee",        // l_shank
+};
 
 Vec3 over_skin(const Vec3& point, const Vec3& normal, double standoff) {
   return point + unit(normal) * standoff;
@@ -370,8 +371,6 @@ Subject draw_subject(std::uint64_t seed) {
 // ---------------------------------------------------------------------------------------------
 // Joint angles.
 
-/// Sagittal hip and knee flexion over the gait cycle (fraction from heel strike), degrees: a
-/// four-harmonic fit to typical adult walking (hip -8..32, knee 5..61).
 double fourier(double cycle, double mean, const std::array<std::array<double, 2>, 4>& c) {
   double out = mean;
   for (std::size_t k = 0; k < c.size(); ++k) {
@@ -380,6 +379,9 @@ double fourier(double cycle, double mean, const std::array<std::array<double, 2>
   }
   return out;
 }
+/// Sagittal hip and knee flexion over the gait cycle (fraction from right heel strike), degrees:
+/// four-harmonic fits to typical adult walking. The hip curve is taken against the vertical
+/// (-18..22), since this pelvis frame stands upright rather than tilted forward; knee 5..61.
 double hip_flexion(double cycle) {
   return fourier(cycle, 5.6, {{{18.24, -1.03}, {-2.88, -3.66}, {-0.42, 1.69}, {0.13, -0.71}}});
 }
@@ -593,7 +595,7 @@ Trial generate(const Options& options) {
     const double t = static_cast<double>(i) / options.rate_hz;
     const double raw_cycle = subject.phase + subject.stride_hz * t;
     const double cycle = raw_cycle - std::floor(raw_cycle);
-    // Forward speed surges by 2% twice a stride, fastest in single support.
+    // Forward speed varies by 2% twice a stride: fastest at heel strike, slowest in mid-stance.
     const double s =
         subject.speed * t + 0.02 * subject.speed / (4 * kPi * subject.stride_hz) *
                                 (std::sin(4 * kPi * raw_cycle) - std::sin(4 * kPi * subject.phase));
@@ -621,7 +623,7 @@ PartsSpec parts() {
     for (const MarkerDef& m : markers) {
       if (m.part == part) p.markers.push_back(m.label);
     }
-    for (const char* link : kLinks[part]) p.links.emplace_back(link);
+    if (kLinks[part] != nullptr) p.links.emplace_back(kLinks[part]);
     spec.parts.push_back(std::move(p));
   }
   return spec;

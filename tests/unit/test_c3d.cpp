@@ -305,6 +305,16 @@ TEST_CASE("long trials keep their frame count in POINT:FRAMES") {
   }
 }
 
+TEST_CASE("a trial counted from frame 0 round-trips") {
+  Trial trial = synthetic_trial(2, 5, 9);
+  trial.first_frame = 0;
+  check_same(c3d::read_buffer(c3d::write_buffer(trial), "zero.c3d"), trial, 0.0);
+  trial.samples.clear();
+  const Trial empty = c3d::read_buffer(c3d::write_buffer(trial), "empty.c3d");
+  CHECK(empty.frame_count() == 0);
+  CHECK(empty.labels == trial.labels);
+}
+
 TEST_CASE("points without a label get a generated one") {
   const Trial trial = synthetic_trial(3, 2, 6);
   Bytes bytes = c3d::write_buffer(trial);
@@ -425,8 +435,8 @@ TEST_CASE("bad processor type, counts and dimensions are rejected clearly") {
 
 TEST_CASE("writer rejects what a C3D file cannot hold") {
   Trial trial = synthetic_trial(2, 3, 8);
-  SUBCASE("first frame before 1") {
-    trial.first_frame = 0;
+  SUBCASE("negative first frame") {
+    trial.first_frame = -1;
     CHECK_THROWS_AS(c3d::write_buffer(trial), mocap::FileError);
   }
   SUBCASE("label longer than 255 bytes") {

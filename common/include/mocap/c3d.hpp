@@ -51,7 +51,7 @@ struct WriteOptions {
 };
 
 /// Writes with the given layout. Throws FileError if a coordinate does not fit integer storage,
-/// a label is longer than 255 bytes, or the first frame is outside 1..65535.
+/// a label is longer than 255 bytes, or the first frame is outside 0..65535.
 void write(const std::string& path, const Trial& trial, const WriteOptions& options);
 std::vector<std::uint8_t> write_buffer(const Trial& trial, const WriteOptions& options);
 

@@ -31,6 +31,8 @@ struct EvalResult {
   std::size_t estimated = 0;  ///< removed markers whose part was placed, so they were estimated
   double estimated_rms_mm = 0;
   double us_per_frame_mean = 0, us_per_frame_p99 = 0;
+  StageTimes stage_us_mean;  ///< mean time of each stage
+  std::size_t select_nodes_max = 0;
   std::vector<PartScore> per_part;
 
   double accuracy() const { return visible ? double(correct) / double(visible) : 0; }

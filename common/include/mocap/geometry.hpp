@@ -77,6 +77,10 @@ struct Pose {
 /// rotation; with fewer it still returns a pose that maps the centroids onto each other.
 Pose fit_rigid(const Vec3* from, const Vec3* to, std::size_t n);
 
+/// Least-squares rigid fit of one triangle onto another (the same result as fit_rigid for three
+/// points, in closed form and several times cheaper). Needs non-degenerate triangles.
+Pose fit_triangle(const Vec3* from, const Vec3* to);
+
 /// Root mean square of |pose(from[i]) - to[i]|.
 double rms_residual(const Pose& pose, const Vec3* from, const Vec3* to, std::size_t n);
 

@@ -1,5 +1,6 @@
 #pragma once
 
+#include <utility>
 #include <vector>
 
 #include "mocap/labeling.hpp"
@@ -20,6 +21,10 @@ struct SelectScratch {
   std::vector<double> bound;
   std::vector<std::vector<int>> ranges_by_part;  ///< link ranges touching each part
   std::vector<std::vector<double>> scores;       ///< per part, per candidate
+  std::vector<int> pair_index;                   ///< parts x parts: offset into pair_terms or -1
+  std::vector<double> pair_terms;                ///< per linked part pair: candidates x candidates
+  std::vector<std::pair<int, int>> pair_parts;
+  std::vector<double> loose_cost;  ///< slots x points, for loose groups
 };
 
 /// Chooses one candidate or none per part: no point used twice, every link distance between
