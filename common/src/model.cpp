@@ -280,7 +280,8 @@ Model model_from_json(const nlohmann::json& doc, const std::string& source) {
       link.marker = model.find_marker(label);
       if (link.marker < 0)
         throw ConfigError(lr.path("marker") + ": unknown marker \"" + label + "\"");
-      for (const auto& e : lr.array("exemplars")) link.exemplars.push_back(lr.vec(e, lr.path("exemplars")));
+      for (const auto& e : lr.array("exemplars"))
+        link.exemplars.push_back(lr.vec(e, lr.path("exemplars")));
       part.links.push_back(link);
       ps.links.push_back(label);
     }

@@ -33,12 +33,15 @@ double longest_seed_side(const Model& model) {
   return longest;
 }
 
+double slot_score(const Part& part, const Candidate& c, std::size_t slot) {
+  const double e = distance(c.pose.apply(part.shape[slot]), c.positions[slot]) / part.radius[slot];
+  return 1.0 - kMisfitWeight * std::min(1.0, e * e);
+}
+
 double candidate_score(const Part& part, const Candidate& c) {
   double score = 0;
   for (std::size_t s = 0; s < part.size(); ++s) {
-    if (c.points[s] < 0) continue;
-    const double e = distance(c.pose.apply(part.shape[s]), c.positions[s]) / part.radius[s];
-    score += 1.0 - 0.5 * std::min(1.0, e * e);
+    if (c.points[s] >= 0) score += slot_score(part, c, s);
   }
   return score;
 }

@@ -62,7 +62,8 @@ class Chooser {
     const std::size_t parts = model.parts.size();
     s_.order.clear();
     for (std::size_t p = 0; p < parts; ++p) {
-      if (sets[p] && !sets[p]->empty() && model.parts[p].rigid()) s_.order.push_back(static_cast<int>(p));
+      if (sets[p] && !sets[p]->empty() && model.parts[p].rigid())
+        s_.order.push_back(static_cast<int>(p));
     }
     // Fewest candidates first: small branching near the root prunes most.
     std::stable_sort(s_.order.begin(), s_.order.end(),
@@ -86,21 +87,33 @@ class Chooser {
  private:
   const Candidate& cand(int part, int i) const { return (*sets_[uz(part)])[uz(i)]; }
 
-  bool points_free(const Candidate& c) const {
-    for (int p : c.points) {
-      if (p >= 0 && s_.owner[uz(p)] >= 0) return false;
+  /// What candidate c loses by giving up the points earlier parts already hold (it keeps its
+  /// pose and estimates those markers instead); -1 if fewer than 3 of its points would remain.
+  double shared_loss(int part, const Candidate& c) const {
+    const Part& p = model_.parts[uz(part)];
+    double loss = 0;
+    int kept = 0;
+    for (std::size_t s = 0; s < c.points.size(); ++s) {
+      const int pt = c.points[s];
+      if (pt < 0) continue;
+      if (s_.owner[uz(pt)] < 0) {
+        ++kept;
+        continue;
+      }
+      loss += slot_score(p, c, s);
     }
-    return true;
+    return kept >= 3 ? loss : -1.0;
   }
 
+  /// Takes the candidate's free points; those already held stay with their owner.
   void claim(const Candidate& c, int part) {
     for (int p : c.points) {
-      if (p >= 0) s_.owner[uz(p)] = part;
+      if (p >= 0 && s_.owner[uz(p)] < 0) s_.owner[uz(p)] = part;
     }
   }
-  void release(const Candidate& c) {
+  void release(const Candidate& c, int part) {
     for (int p : c.points) {
-      if (p >= 0) s_.owner[uz(p)] = -1;
+      if (p >= 0 && s_.owner[uz(p)] == part) s_.owner[uz(p)] = -1;
     }
   }
 
@@ -117,10 +130,12 @@ class Chooser {
     }
     double penalty = 0;
     for (const auto& link : model_.parts[uz(a)].links) {
-      if (link.other_part == b) penalty += exemplar_penalty(link, ca, cb.positions[uz(link.other_slot)]);
+      if (link.other_part == b)
+        penalty += exemplar_penalty(link, ca, cb.positions[uz(link.other_slot)]);
     }
     for (const auto& link : model_.parts[uz(b)].links) {
-      if (link.other_part == a) penalty += exemplar_penalty(link, cb, ca.positions[uz(link.other_slot)]);
+      if (link.other_part == a)
+        penalty += exemplar_penalty(link, cb, ca.positions[uz(link.other_slot)]);
     }
     return penalty;
   }
@@ -139,8 +154,8 @@ class Chooser {
         s_.pair_index[a * parts + b] = static_cast<int>(used);
         for (std::size_t i = 0; i < na; ++i) {
           for (std::size_t j = 0; j < nb; ++j) {
-            s_.pair_terms[used + i * nb + j] =
-                pair_term(static_cast<int>(a), static_cast<int>(i), static_cast<int>(b), static_cast<int>(j));
+            s_.pair_terms[used + i * nb + j] = pair_term(static_cast<int>(a), static_cast<int>(i),
+                                                         static_cast<int>(b), static_cast<int>(j));
           }
         }
         used += na * nb;
@@ -192,14 +207,15 @@ class Chooser {
     for (std::size_t i = 0; i < set.size() && nodes_ < max_nodes_; ++i) {
       if (score + sc[i] + s_.bound[k + 1] <= best_score_ + 1e-9) continue;
       const Candidate& c = set[i];
-      if (!points_free(c)) continue;
-      const double gain = sc[i] - pair_cost(part, static_cast<int>(i));
+      const double loss = shared_loss(part, c);
+      if (loss < 0) continue;
+      const double gain = sc[i] - loss - pair_cost(part, static_cast<int>(i));
       if (!std::isfinite(gain) || score + gain + s_.bound[k + 1] <= best_score_ + 1e-9) continue;
       claim(c, part);
       s_.chosen[uz(part)] = static_cast<int>(i);
       dfs(k + 1, score + gain);
       s_.chosen[uz(part)] = -1;
-      release(c);
+      release(c, part);
     }
     if (nodes_ < max_nodes_) dfs(k + 1, score);
   }
@@ -264,7 +280,8 @@ bool place_loose(const Model& model, const Cloud& cloud, int part_index, SelectS
   for (std::size_t slot = 0; slot < n; ++slot) {
     for (std::size_t i = 0; i < cloud.size; ++i) {
       const double c = cost[slot * cloud.size + i];
-      if (std::isfinite(c)) consider(1, c, slot == 0 ? static_cast<int>(i) : -1, slot == 1 ? static_cast<int>(i) : -1);
+      if (std::isfinite(c))
+        consider(1, c, slot == 0 ? static_cast<int>(i) : -1, slot == 1 ? static_cast<int>(i) : -1);
     }
   }
   if (n == 2) {
@@ -390,7 +407,29 @@ void select(const Model& model, const Cloud& cloud, const std::vector<const Cand
   Chooser chooser(model, sets, scores, scratch, cloud.size, options.max_nodes);
   out.select_nodes = chooser.run();
 
+  // Rebuild the winner. A point that two chosen candidates share goes to the part it fits best
+  // (smallest misfit relative to the marker's radius); the other part estimates that marker.
   std::fill(scratch.owner.begin(), scratch.owner.end(), -1);
+  auto& fit = scratch.owner_fit;
+  fit.assign(cloud.size, INFINITY);
+  auto misfit = [&](std::size_t p, std::size_t slot) {
+    const Part& part = model.parts[p];
+    const Candidate& c = (*sets[p])[uz(scratch.best[p])];
+    return distance(c.pose.apply(part.shape[slot]), c.positions[slot]) / part.radius[slot];
+  };
+  for (std::size_t p = 0; p < model.parts.size(); ++p) {
+    if (scratch.best[p] < 0) continue;
+    const Candidate& c = (*sets[p])[uz(scratch.best[p])];
+    for (std::size_t slot = 0; slot < c.points.size(); ++slot) {
+      const int pt = c.points[slot];
+      if (pt < 0) continue;
+      const double e = misfit(p, slot);
+      if (e < fit[uz(pt)]) {
+        fit[uz(pt)] = e;
+        scratch.owner[uz(pt)] = static_cast<int>(p);
+      }
+    }
+  }
   for (std::size_t p = 0; p < model.parts.size(); ++p) {
     const int i = scratch.best[p];
     if (i < 0) continue;
@@ -400,13 +439,19 @@ void select(const Model& model, const Cloud& cloud, const std::vector<const Cand
     placement.found = true;
     placement.pose = c.pose;
     placement.residual_mm = c.residual_mm;
-    placement.observed = c.observed;
+    placement.observed = 0;
     for (std::size_t slot = 0; slot < part.size(); ++slot) {
       MarkerLabel& m = out.markers[uz(part.markers[slot])];
-      m.position = c.positions[slot];
-      m.point = c.points[slot];
-      m.status = c.points[slot] >= 0 ? MarkerStatus::observed : MarkerStatus::estimated;
-      if (m.point >= 0) scratch.owner[uz(m.point)] = static_cast<int>(p);
+      const int pt = c.points[slot];
+      if (pt >= 0 && scratch.owner[uz(pt)] == static_cast<int>(p)) {
+        m.position = c.positions[slot];
+        m.point = pt;
+        m.status = MarkerStatus::observed;
+        ++placement.observed;
+      } else {
+        m.position = c.pose.apply(part.shape[slot]);
+        m.status = MarkerStatus::estimated;
+      }
     }
   }
 

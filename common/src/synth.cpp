@@ -124,6 +124,13 @@ constexpr double kFootDorsiflexion = 8;
 // Marker layout. Each marker sits `standoff` mm off the skin (marker base plus ball radius).
 // Left and right are deliberately not mirror images, and no part's triangles repeat another
 // part's, so the triangle search can tell every part and side apart by distances alone.
+//
+// The numbers come from a search within anatomical bounds for these nominal margins: distances
+// within a part 57..282 mm; homologous left/right distances differ by >= 19 mm; every triangle
+// differs from every other part's triangles by >= 20 mm in some side (sorted sides); 4+ markers
+// at least 25 mm off any common plane; link distances vary by about 15 mm at most while walking.
+// Seeds scale the body by a few percent, which the tests (10 and 15 mm margins) allow for. Editing
+// a value by hand can break a margin: run test_synth.
 
 /// A marker on a limb: `t` is the fraction of the segment length from the proximal joint,
 /// `azimuth` the direction around the limb axis (0 anterior, 90 lateral, 180 posterior).
@@ -170,58 +177,58 @@ struct Layout {
 // clang-format off
 constexpr Layout kLayout = {
     // head
-    {{{"Head.Top", 178, 69, 13},
-      {"Head.FrontR", -40, 34, 18},
-      {"Head.FrontL", 50, 26, 18},
-      {"Head.BackL", 132, -4, 11}}},
+    {{{"Head.Top", 177, 59, 14},
+      {"Head.FrontR", -55, 33, 14},
+      {"Head.FrontL", 48, 33, 13},
+      {"Head.BackL", 134, -4, 18}}},
     // torso (origin L5/S1)
-    {{{"C7", {-66, -5, 451}, {-0.6, 0, 0.8}, 11},
-      {"CLAV", {50, 1, 385}, {0.85, 0, 0.5}, 11},
-      {"STRN", {133, -5, 302}, {1, 0, 0}, 11},
-      {"R.Acromion", {-13, -192, 414}, {0, -0.2, 1}, 11},
-      {"L.Clavicle", {5, 80, 425}, {0.3, 0, 1}, 11},
-      {"R.Scapula", {-100, -68, 263}, {-1, -0.2, 0}, 12}}},
+    {{{"C7", {-62, 2, 445}, {-0.6, 0, 0.8}, 12},
+      {"CLAV", {51, 1, 385}, {0.85, 0, 0.5}, 18},
+      {"STRN", {122, -5, 301}, {1, 0, 0}, 14},
+      {"R.Acromion", {-19, -186, 411}, {0, -0.2, 1}, 11},
+      {"L.Clavicle", {2, 81, 423}, {0.3, 0, 1}, 14},
+      {"R.Scapula", {-100, -64, 278}, {-1, -0.2, 0}, 18}}},
     // pelvis (origin midway between the hip joint centres)
-    {{{"R.IliacCrest", {0, -122, 108}, {-0.1, -0.7, 0.7}, 11},
-      {"L.IliacCrest", {10, 118, 100}, {0.1, 0.75, 0.65}, 11},
-      {"R.ASIS", {65, -115, 70}, {1, -0.2, 0.1}, 18},
-      {"Sacrum", {-95, 12, 85}, {-1, 0, 0.2}, 15}}},
+    {{{"R.IliacCrest", {-1, -117, 101}, {-0.1, -0.7, 0.7}, 11},
+      {"L.IliacCrest", {-3, 112, 90}, {0.1, 0.75, 0.65}, 11},
+      {"R.ASIS", {63, -125, 79}, {1, -0.2, 0.1}, 18},
+      {"Sacrum", {-95, 10, 91}, {-1, 0, 0.2}, 18}}},
     // right side
     {{{{"R.Deltoid", 0.31, 60, 18},
-       {"R.ArmFront", 0.46, -10, 15},
-       {"R.ArmBack", 0.85, 161, 11},
+       {"R.ArmFront", 0.46, -10, 14},
+       {"R.ArmBack", 0.85, 160, 11},
        {"R.Elbow", 1.00, 90, 18}}},
-     {{{"R.ForearmUp", 0.10, 194, 14},
-       {"R.ForearmLat", 0.43, 114, 11},
-       {"R.WristRad", 0.97, 30, 11},
-       {"R.WristUln", 1.00, 155, 16}}},
-     {{{"R.ThighUp", 0.40, 89, 11},
-       {"R.ThighFront", 0.61, 20, 11},
-       {"R.ThighBack", 0.78, 137, 11},
+     {{{"R.ForearmUp", 0.11, 170, 18},
+       {"R.ForearmLat", 0.44, 118, 17},
+       {"R.WristRad", 0.96, 30, 11},
+       {"R.WristUln", 1.00, 152, 11}}},
+     {{{"R.ThighUp", 0.40, 95, 18},
+       {"R.ThighFront", 0.61, 21, 11},
+       {"R.ThighBack", 0.78, 136, 11},
        {"R.Knee", 1.00, 90, 18}}},
-     {{{"R.Shin", 0.53, 23, 18},
-       {"R.Calf", 0.72, 134, 18}}},
-     {{{"R.Ankle", {-20, 42, -4}, {0, 1, 0}, 18},
-       {"R.Heel", {-70, 13, -33}, {-1, 0, 0}, 11},
-       {"R.Toe", {131, -14, -45}, {0.2, 0, 1}, 18}}}},
+     {{{"R.Shin", 0.53, 10, 18},
+       {"R.Calf", 0.71, 152, 18}}},
+     {{{"R.Ankle", {-20, 42, 0}, {0, 1, 0}, 11},
+       {"R.Heel", {-70, 8, -33}, {-1, 0, 0}, 11},
+       {"R.Toe", {131, -15, -40}, {0.2, 0, 1}, 18}}}},
     // left side
-    {{{{"L.Deltoid", 0.45, 123, 13},
-       {"L.ArmFront", 0.71, 31, 17},
-       {"L.ArmBack", 0.75, 153, 16},
-       {"L.Elbow", 1.00, 90, 14}}},
-     {{{"L.ForearmUp", 0.27, 148, 11},
-       {"L.ForearmLat", 0.47, 117, 13},
-       {"L.WristRad", 0.85, -9, 16},
-       {"L.WristUln", 0.92, 175, 18}}},
-     {{{"L.ThighUp", 0.54, 76, 11},
-       {"L.ThighFront", 0.59, -7, 11},
-       {"L.ThighBack", 0.71, 181, 18},
-       {"L.Knee", 1.00, 90, 17}}},
-     {{{"L.Shin", 0.71, 30, 18},
-       {"L.Calf", 0.56, 129, 11}}},
-     {{{"L.Ankle", {-20, 33, -15}, {0, 1, 0}, 11},
-       {"L.Heel", {-58, 15, -28}, {-1, 0.2, 0}, 11},
-       {"L.Toe", {121, -5, -55}, {0.1, 0.2, 1}, 11}}}},
+    {{{{"L.Deltoid", 0.44, 125, 17},
+       {"L.ArmFront", 0.66, 37, 11},
+       {"L.ArmBack", 0.73, 148, 14},
+       {"L.Elbow", 1.00, 90, 11}}},
+     {{{"L.ForearmUp", 0.28, 146, 11},
+       {"L.ForearmLat", 0.49, 112, 18},
+       {"L.WristRad", 0.85, -7, 18},
+       {"L.WristUln", 0.92, 184, 12}}},
+     {{{"L.ThighUp", 0.54, 77, 11},
+       {"L.ThighFront", 0.59, -12, 11},
+       {"L.ThighBack", 0.71, 183, 18},
+       {"L.Knee", 1.00, 90, 11}}},
+     {{{"L.Shin", 0.70, 5, 13},
+       {"L.Calf", 0.56, 125, 18}}},
+     {{{"L.Ankle", {-20, 33, -12}, {0, 1, 0}, 11},
+       {"L.Heel", {-58, 15, -25}, {-1, 0.2, 0}, 11},
+       {"L.Toe", {115, -13, -55}, {0.1, 0.2, 1}, 11}}}},
 };
 // clang-format on
 
@@ -308,7 +315,8 @@ std::vector<MarkerDef> build_markers(const Layout& layout) {
       by_part[s.shank].push_back({spot.label, s.shank, on_limb(kShank, s.lateral, spot)});
     }
     for (const auto& m : s.layout.foot) {
-      const Vec3 p = over_skin(on_side(s.lateral, m.point), on_side(s.lateral, m.normal), m.standoff);
+      const Vec3 p =
+          over_skin(on_side(s.lateral, m.point), on_side(s.lateral, m.normal), m.standoff);
       by_part[s.shank].push_back({m.label, s.shank, on_foot(p)});
     }
   }
@@ -533,7 +541,7 @@ class Path {
     const double w = 2 * kPi / kCurvatureWavelength;
     const double phi = subject_.curvature_phase;
     double h = subject_.curvature * (s - kCurvatureWander / w * (std::cos(w * s + phi)));
-    // Only the turns near s matter; the ones far behind contribute a constant full turn.
+    // Only the two turns nearest s are partial; each one further behind adds its full angle.
     const double k = std::floor((s - subject_.first_sharp_turn) / kSharpTurnSpacing);
     const double completed = std::max(0.0, k);
     h += radians(kSharpTurn) * completed;

@@ -30,7 +30,8 @@ Run `mocap <command> --help` for the options of one command.
 Exit codes: 0 success, 1 failure (bad file, model or data), 2 bad command line.
 )";
 
-constexpr const char* kCalibrateHelp = R"(usage: mocap calibrate --trial FILE[@A:B] [--trial ...] --parts PARTS.json -o MODEL.json
+constexpr const char* kCalibrateHelp =
+    R"(usage: mocap calibrate --trial FILE[@A:B] [--trial ...] --parts PARTS.json -o MODEL.json
 
 Builds a body model from labeled trials (TRC or C3D), e.g. a standing static trial plus a short
 range-of-motion trial. A:B are frame indices counted from 0, both included.
@@ -39,14 +40,16 @@ range-of-motion trial. A:B are frame indices counted from 0, both included.
   -o, --output FILE   the model file to write (JSON)
 )";
 
-constexpr const char* kPerturbHelp = R"(  --occlude R         fraction of marker-frames removed, in contiguous gaps (default 0)
+constexpr const char* kPerturbHelp =
+    R"(  --occlude R         fraction of marker-frames removed, in contiguous gaps (default 0)
   --gap-frames G      mean gap length in frames (default 10)
   --ghosts K          spurious points per frame in the subject's box grown by 0.3 m (default 0)
   --noise-mm S        Gaussian noise per axis, mm (default 0)
   --seed N            seed of shuffling and perturbation (default 1)
 )";
 
-constexpr const char* kLabelHelp = R"(usage: mocap label --model MODEL.json --input FILE -o OUT [options]
+constexpr const char* kLabelHelp =
+    R"(usage: mocap label --model MODEL.json --input FILE -o OUT [options]
 
 Labels every frame of a TRC or C3D file. Its labels and point order are ignored: the points of
 each frame are shuffled (seeded) and labeled from the current frame, with the previous one as a
@@ -152,7 +155,8 @@ int label_command(const Args& args, std::ostream& out) {
     throw UsageError("output must end in .trc, .c3d or .jsonl: " + output);
   }
   const Trial whole = read_trial(input);
-  const Trial trial = args.has("frames") ? slice(whole, parse_frame_range(*args.get("frames"))) : whole;
+  const Trial trial =
+      args.has("frames") ? slice(whole, parse_frame_range(*args.get("frames"))) : whole;
   Perturber perturber(trial.marker_count(), perturbation_from(args));
   Labeler labeler(model);
   Trial labeled;
@@ -225,7 +229,8 @@ int synth_command(const Args& args, std::ostream& out) {
     int ghost = 0;
     for (std::size_t i = 0; i < frame.points.size(); ++i) {
       const int t = frame.truth[i];
-      const std::size_t column = t >= 0 ? static_cast<std::size_t>(t) : truth.marker_count() + static_cast<std::size_t>(ghost++);
+      const std::size_t column = t >= 0 ? static_cast<std::size_t>(t)
+                                        : truth.marker_count() + static_cast<std::size_t>(ghost++);
       trial.samples[base + column] = frame.points[i];
     }
   }
@@ -263,7 +268,12 @@ int run(int argc, const char* const* argv, std::ostream& out, std::ostream& err)
       {"calibrate", kCalibrateHelp, {"trial", "parts", "output"}, {}, calibrate_command, false},
       {"label", kLabelHelp, {"model", "input", "output", "frames"}, {}, label_command, true},
       {"eval", kEvalHelp, {"model", "trial", "frames"}, {"json"}, eval_command, true},
-      {"synth", kSynthHelp, {"output", "frames", "rate", "model-out"}, {"static"}, synth_command, true},
+      {"synth",
+       kSynthHelp,
+       {"output", "frames", "rate", "model-out"},
+       {"static"},
+       synth_command,
+       true},
   };
   auto it = std::find_if(commands.begin(), commands.end(),
                          [&](const Command& c) { return command == c.name; });

@@ -24,7 +24,7 @@ struct PartScore {
 /// Labeling quality over a trial, as `mocap eval` reports it.
 struct EvalResult {
   std::size_t frames = 0;
-  std::size_t visible = 0;    ///< true model markers present after perturbation
+  std::size_t visible = 0;  ///< true model markers present after perturbation
   std::size_t correct = 0;
   std::size_t wrong = 0;      ///< visible markers given another label, plus ghosts given any
   std::size_t unlabeled = 0;  ///< visible markers left without a label

@@ -29,9 +29,7 @@ constexpr Vec3 cross(const Vec3& a, const Vec3& b) {
   return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
 }
 inline double norm(const Vec3& a) { return std::sqrt(dot(a, a)); }
-constexpr double squared_distance(const Vec3& a, const Vec3& b) {
-  return dot(a - b, a - b);
-}
+constexpr double squared_distance(const Vec3& a, const Vec3& b) { return dot(a - b, a - b); }
 inline double distance(const Vec3& a, const Vec3& b) { return std::sqrt(squared_distance(a, b)); }
 inline bool is_finite(const Vec3& a) {
   return std::isfinite(a.x) && std::isfinite(a.y) && std::isfinite(a.z);

@@ -24,7 +24,9 @@ class Labeler {
 
   /// Labels one frame's unordered points. The reference stays valid until the next call.
   const Labeling& label(const Vec3* points, std::size_t count);
-  const Labeling& label(const std::vector<Vec3>& points) { return label(points.data(), points.size()); }
+  const Labeling& label(const std::vector<Vec3>& points) {
+    return label(points.data(), points.size());
+  }
 
   /// Forgets the previous frame (e.g. after a jump in the stream).
   void forget() { have_previous_ = false; }

@@ -30,18 +30,22 @@ struct PartLink {
 /// One body part of a calibrated model.
 struct Part {
   std::string name;
-  std::vector<int> markers;        ///< model marker indices, one per slot
-  std::vector<Vec3> shape;         ///< template positions in the part's frame, one per slot
-  std::vector<double> distance;    ///< slots x slots mean pairwise distances, mm
-  std::vector<double> tolerance;   ///< slots x slots half-width accepted around `distance`, mm
-  std::vector<double> radius;      ///< per slot: how far an observed point may be from prediction
-  std::vector<SeedTriangle> seeds; ///< well-shaped triangles, best first (rigid parts only)
+  std::vector<int> markers;         ///< model marker indices, one per slot
+  std::vector<Vec3> shape;          ///< template positions in the part's frame, one per slot
+  std::vector<double> distance;     ///< slots x slots mean pairwise distances, mm
+  std::vector<double> tolerance;    ///< slots x slots half-width accepted around `distance`, mm
+  std::vector<double> radius;       ///< per slot: how far an observed point may be from prediction
+  std::vector<SeedTriangle> seeds;  ///< well-shaped triangles, best first (rigid parts only)
   std::vector<PartLink> links;
 
   std::size_t size() const { return markers.size(); }
   bool rigid() const { return markers.size() >= 3; }
-  double dist(int i, int j) const { return distance[static_cast<std::size_t>(i) * size() + static_cast<std::size_t>(j)]; }
-  double tol(int i, int j) const { return tolerance[static_cast<std::size_t>(i) * size() + static_cast<std::size_t>(j)]; }
+  double dist(int i, int j) const {
+    return distance[static_cast<std::size_t>(i) * size() + static_cast<std::size_t>(j)];
+  }
+  double tol(int i, int j) const {
+    return tolerance[static_cast<std::size_t>(i) * size() + static_cast<std::size_t>(j)];
+  }
 };
 
 /// Distance range between two markers of different parts (both directions of every link).
@@ -52,13 +56,13 @@ struct LinkRange {
 
 /// Settings of the calibration, stored with the model so a model file says how it was made.
 struct CalibrationSettings {
-  double tolerance_floor_mm = 5.0;     ///< smallest distance tolerance
-  double tolerance_floor_rel = 0.05;   ///< plus this fraction of the distance
-  double spread_margin_mm = 3.0;       ///< added to the observed half-range of a distance
-  double radius_floor_mm = 12.0;       ///< smallest lookup radius of a predicted marker
-  double link_margin_mm = 25.0;        ///< added on each side of an observed link range
-  double link_margin_rel = 0.15;       ///< plus this fraction of the link distance
-  std::size_t link_exemplars = 48;     ///< link positions kept per link
+  double tolerance_floor_mm = 5.0;    ///< smallest distance tolerance
+  double tolerance_floor_rel = 0.05;  ///< plus this fraction of the distance
+  double spread_margin_mm = 3.0;      ///< added to the observed half-range of a distance
+  double radius_floor_mm = 12.0;      ///< smallest lookup radius of a predicted marker
+  double link_margin_mm = 25.0;       ///< added on each side of an observed link range
+  double link_margin_rel = 0.15;      ///< plus this fraction of the link distance
+  std::size_t link_exemplars = 48;    ///< link positions kept per link
 };
 
 /// A calibrated body model: what the labeler searches for.

@@ -62,7 +62,12 @@ void search_part(const Model& model, int part, const Cloud& cloud, const Distanc
 /// The longest distance any seed needs from the table (for DistanceTable::build).
 double longest_seed_side(const Model& model);
 
-/// Score of a candidate: each observed marker counts 1, less half its squared normalised misfit.
+/// What one observed slot adds to a candidate's score: 1, less its squared misfit normalised by
+/// the marker's radius (times kMisfitWeight), so a point at the edge of the radius adds little.
+double slot_score(const Part& part, const Candidate& c, std::size_t slot);
+inline constexpr double kMisfitWeight = 0.5;
+
+/// Sum of slot_score over the observed slots.
 double candidate_score(const Part& part, const Candidate& c);
 
 }  // namespace mocap

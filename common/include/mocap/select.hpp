@@ -25,6 +25,7 @@ struct SelectScratch {
   std::vector<double> pair_terms;                ///< per linked part pair: candidates x candidates
   std::vector<std::pair<int, int>> pair_parts;
   std::vector<double> loose_cost;  ///< slots x points, for loose groups
+  std::vector<double> owner_fit;   ///< per point: misfit of the part that holds it
 };
 
 /// Chooses one candidate or none per part: no point used twice, every link distance between

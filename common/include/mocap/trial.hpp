@@ -24,7 +24,9 @@ struct Trial {
   const Vec3& at(std::size_t frame, std::size_t marker) const {
     return samples[frame * labels.size() + marker];
   }
-  Vec3& at(std::size_t frame, std::size_t marker) { return samples[frame * labels.size() + marker]; }
+  Vec3& at(std::size_t frame, std::size_t marker) {
+    return samples[frame * labels.size() + marker];
+  }
   bool seen(std::size_t frame, std::size_t marker) const { return is_finite(at(frame, marker)); }
   /// Index of a label, if present.
   std::optional<std::size_t> find(const std::string& label) const;

@@ -1,0 +1,71 @@
+#include <doctest/doctest.h>
+
+#include <nlohmann/json.hpp>
+
+#include "mocap/calibrate.hpp"
+#include "mocap/error.hpp"
+#include "mocap/model.hpp"
+#include "toy_body.hpp"
+
+using namespace mocap;
+
+TEST_CASE("calibration recovers the rigid shape and link ranges") {
+  const Model m = toy::model();
+  REQUIRE(m.parts.size() == 3);
+  const Part& upper = m.parts[0];
+  CHECK(upper.rigid());
+  CHECK(upper.dist(0, 1) == doctest::Approx(std::sqrt(120.0 * 120 + 100)).epsilon(1e-6));
+  CHECK(upper.tol(0, 1) >= m.settings.tolerance_floor_mm);
+  CHECK(!upper.seeds.empty());
+  CHECK(!m.parts[2].rigid());
+  CHECK(!m.link_ranges.empty());
+  for (const auto& r : m.link_ranges) CHECK(r.min_mm <= r.max_mm);
+  // The template is centred and the link exemplars are spread out, not all frames.
+  Vec3 c;
+  for (const auto& p : upper.shape) c += p;
+  CHECK(norm(c) < 1e-6);
+  CHECK(upper.links[0].exemplars.size() <= m.settings.link_exemplars);
+}
+
+TEST_CASE("missing samples are left out and unknown labels reported") {
+  const Trial base = toy::trial(50, 2);
+  Trial t = base;
+  t.labels.push_back("Extra");
+  t.samples.clear();
+  for (std::size_t f = 0; f < base.frame_count(); ++f) {
+    for (std::size_t m = 0; m < base.marker_count(); ++m) t.samples.push_back(base.at(f, m));
+    t.samples.push_back({1, 2, 3});
+  }
+  t.at(3, 0) = nan_vec();
+  CalibrationReport report;
+  const Model m = calibrate(toy::parts(), {{"t", t}}, {}, &report);
+  CHECK(report.ignored_labels == std::vector<std::string>{"Extra"});
+  CHECK(report.frames == 50);
+  CHECK(std::isfinite(m.parts[0].shape[0].x));
+}
+
+TEST_CASE("a marker named in the parts but in no trial is an error naming it") {
+  Trial t = toy::trial(10, 3);
+  t.labels[8] = "Other";
+  CHECK_THROWS_WITH_AS(calibrate(toy::parts(), {{"t", t}}),
+                       doctest::Contains("\"T1\" is named in the parts but in no trial"), Error);
+}
+
+TEST_CASE("models survive a JSON round trip and bad keys are named") {
+  const Model m = toy::model();
+  const auto doc = to_json(m);
+  const Model back = model_from_json(doc, "m.json");
+  CHECK(back.markers == m.markers);
+  CHECK(back.parts[1].dist(0, 2) == doctest::Approx(m.parts[1].dist(0, 2)).epsilon(1e-4));
+  CHECK(back.link_ranges.size() == m.link_ranges.size());
+  auto broken = doc;
+  broken["parts"][0].erase("template");
+  CHECK_THROWS_WITH_AS(model_from_json(broken, "m.json"),
+                       doctest::Contains("m.json.parts[0]: missing key \"template\""), ConfigError);
+  broken = doc;
+  broken["parts"][1]["radius"][0] = "wide";
+  CHECK_THROWS_WITH_AS(model_from_json(broken, "m.json"), doctest::Contains("radius"), ConfigError);
+  broken = doc;
+  broken["format"] = "parts";
+  CHECK_THROWS_AS(model_from_json(broken, "m.json"), ConfigError);
+}

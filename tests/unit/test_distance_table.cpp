@@ -1,0 +1,46 @@
+#include <doctest/doctest.h>
+
+#include <algorithm>
+#include <random>
+#include <set>
+
+#include "mocap/distance_table.hpp"
+
+using namespace mocap;
+
+TEST_CASE("range queries return exactly the pairs in range") {
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(-800, 800);
+  std::vector<Vec3> pts(60);
+  for (auto& p : pts) p = {u(rng), u(rng), u(rng)};
+  pts[7] = nan_vec();  // a NaN point is never in range
+  DistanceTable table;
+  table.build(pts.data(), pts.size(), 1000);
+  for (double lo : {0.0, 37.5, 250.0, 990.0}) {
+    const double hi = lo + 23.0;
+    std::set<std::pair<int, int>> got, want;
+    table.for_each_in_range(lo, hi, [&](const DistanceTable::Pair& p) { got.insert({p.i, p.j}); });
+    for (std::size_t i = 0; i < pts.size(); ++i) {
+      for (std::size_t j = i + 1; j < pts.size(); ++j) {
+        const double d = static_cast<float>(distance(pts[i], pts[j]));
+        if (d >= lo && d <= hi && d <= 1000)
+          want.insert({static_cast<int>(i), static_cast<int>(j)});
+      }
+    }
+    CHECK(got == want);
+  }
+  CHECK(table.at(3, 5) == doctest::Approx(distance(pts[3], pts[5])));
+}
+
+TEST_CASE("rebuilding with fewer points reuses the table") {
+  DistanceTable table;
+  std::vector<Vec3> pts = {{0, 0, 0}, {10, 0, 0}, {0, 20, 0}};
+  table.build(pts.data(), 3, 100);
+  pts.resize(2);
+  table.build(pts.data(), 2, 100);
+  int n = 0;
+  table.for_each_in_range(0, 100, [&](const DistanceTable::Pair&) { ++n; });
+  CHECK(n == 1);
+  table.build(pts.data(), 0, 100);
+  CHECK(table.size() == 0);
+}

@@ -1,0 +1,52 @@
+#include <doctest/doctest.h>
+
+#include <nlohmann/json.hpp>
+
+#include "mocap/error.hpp"
+#include "mocap/parts.hpp"
+
+using namespace mocap;
+
+namespace {
+
+std::string error_of(const char* text) {
+  try {
+    parse_parts(nlohmann::json::parse(text), "test.json");
+  } catch (const ConfigError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+}  // namespace
+
+TEST_CASE("a valid parts file parses, extra keys allowed") {
+  const auto spec = parse_parts(nlohmann::json::parse(R"({"parts": [
+    {"name": "a", "markers": ["A1", "A2", "A3"], "links": ["B1"], "colour": "red"},
+    {"name": "b", "markers": ["B1"], "links": []}], "comment": "x"})"),
+                                "t");
+  CHECK(spec.parts.size() == 2);
+  CHECK(spec.labels() == std::vector<std::string>{"A1", "A2", "A3", "B1"});
+}
+
+TEST_CASE("bad parts files name the problem") {
+  CHECK(error_of(R"({"parts": [{"name": "a", "markers": ["X"], "links": []},
+                               {"name": "b", "markers": ["X"], "links": []}]})")
+            .find("\"X\" is in part \"a\" and in part \"b\"") != std::string::npos);
+  CHECK(error_of(R"({"parts": [{"name": "a", "markers": ["X"], "links": ["Y"]}]})")
+            .find("links to \"Y\", which no part has") != std::string::npos);
+  CHECK(error_of(R"({"parts": [{"name": "a", "markers": ["X"]}]})").find("missing key \"links\"") !=
+        std::string::npos);
+  CHECK(error_of(R"({"part": []})").find("missing key \"parts\"") != std::string::npos);
+  CHECK(error_of(R"({"parts": [{"name": "a", "markers": [1], "links": []}]})").find("strings") !=
+        std::string::npos);
+  CHECK(error_of(R"([1])").find("object") != std::string::npos);
+}
+
+TEST_CASE("shipped parts files are valid") {
+  for (const char* f : {"hamner41.parts.json", "qualisys55.parts.json", "vicon51.parts.json"}) {
+    CAPTURE(f);
+    const auto spec = load_parts(std::string(MOCAP_MODELS_DIR) + "/" + f);
+    CHECK(spec.parts.size() >= 8);
+  }
+}

@@ -1,0 +1,88 @@
+#include <doctest/doctest.h>
+
+#include <algorithm>
+
+#include "mocap/search.hpp"
+#include "toy_body.hpp"
+
+using namespace mocap;
+
+namespace {
+
+struct Frame {
+  std::vector<Vec3> points;
+  std::vector<int> truth;  // model marker per point, -1 ghost
+};
+
+/// Frame f of a fresh toy trial, reversed (so order carries no information), minus `drop`.
+Frame frame_of(std::size_t f, std::vector<int> drop = {}, std::vector<Vec3> ghosts = {}) {
+  const Trial t = toy::trial(f + 1, 77);
+  Frame out;
+  for (std::size_t m = t.marker_count(); m-- > 0;) {
+    if (std::find(drop.begin(), drop.end(), static_cast<int>(m)) != drop.end()) continue;
+    out.points.push_back(t.at(f, m));
+    out.truth.push_back(static_cast<int>(m));
+  }
+  for (const auto& g : ghosts) {
+    out.points.push_back(g);
+    out.truth.push_back(-1);
+  }
+  return out;
+}
+
+bool matches_truth(const Model& model, int part, const Candidate& c, const Frame& fr) {
+  const Part& p = model.parts[static_cast<std::size_t>(part)];
+  for (std::size_t s = 0; s < p.size(); ++s) {
+    if (c.points[s] >= 0 && fr.truth[static_cast<std::size_t>(c.points[s])] != p.markers[s])
+      return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+TEST_CASE("the best candidate of each rigid part is the true placement") {
+  const Model model = toy::model();
+  for (std::size_t f : {0u, 5u, 9u}) {
+    const Frame fr = frame_of(f, {}, {{0, 0, 1000}, {50, 50, 1050}});
+    DistanceTable table;
+    table.build(fr.points.data(), fr.points.size(), longest_seed_side(model));
+    for (int part = 0; part < 2; ++part) {
+      CandidateSet set;
+      search_part(model, part, {fr.points.data(), fr.points.size()}, table, set);
+      REQUIRE(!set.empty());
+      CHECK(set[0].observed == 4);
+      CHECK(matches_truth(model, part, set[0], fr));
+      CHECK(set[0].residual_mm < 1e-3);
+      for (std::size_t i = 1; i < set.size(); ++i) CHECK(set[i].score <= set[i - 1].score);
+    }
+  }
+}
+
+TEST_CASE("three seen markers place a part and the fourth is estimated") {
+  const Model model = toy::model();
+  const Trial t = toy::trial(4, 77);
+  const Frame fr = frame_of(3, {1});  // U2 hidden
+  DistanceTable table;
+  table.build(fr.points.data(), fr.points.size(), longest_seed_side(model));
+  CandidateSet set;
+  search_part(model, 0, {fr.points.data(), fr.points.size()}, table, set);
+  REQUIRE(!set.empty());
+  const Candidate& c = set[0];
+  CHECK(c.observed == 3);
+  CHECK(c.points[1] == -1);
+  CHECK(distance(c.positions[1], t.at(3, 1)) < 1e-3);
+}
+
+TEST_CASE("loose groups and too few points give no candidates") {
+  const Model model = toy::model();
+  const Frame fr = frame_of(0);
+  DistanceTable table;
+  table.build(fr.points.data(), fr.points.size(), longest_seed_side(model));
+  CandidateSet set;
+  search_part(model, 2, {fr.points.data(), fr.points.size()}, table, set);
+  CHECK(set.empty());
+  table.build(fr.points.data(), 2, longest_seed_side(model));
+  search_part(model, 0, {fr.points.data(), 2}, table, set);
+  CHECK(set.empty());
+}
