@@ -116,6 +116,11 @@ EvalResult evaluate(const Model& model, const Trial& trial, const EvalOptions& o
     const double us =
         std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - t0).count();
     scorer.add(labeling, truth, removed, us);
+    const std::size_t done = f + 1;
+    if (options.progress &&
+        (done % options.progress_every == 0 || done == part_trial.frame_count())) {
+      options.progress(done, part_trial.frame_count(), scorer.partial());
+    }
   }
   return scorer.finish();
 }

@@ -346,7 +346,7 @@ struct Subject {
   double sway_phase_ap = 0, sway_phase_ml = 0;
 };
 
-Subject draw_subject(std::uint64_t seed) {
+Subject draw_subject(std::uint64_t seed, std::uint64_t body) {
   std::mt19937_64 rng(seed);
   Subject s;
   s.phase = uniform(rng, 0, 1);
@@ -356,7 +356,9 @@ Subject draw_subject(std::uint64_t seed) {
   s.curvature_phase = uniform(rng, 0, 2 * kPi);
   s.first_sharp_turn = uniform(rng, 2000, 3000);
   // Overall size varies most; the proportions between segments only slightly, so that the
-  // margins between the parts' triangles hold for every seed.
+  // margins between the parts' triangles hold for every seed. The body has its own seed: one
+  // calibrated subject walks many different trials.
+  rng.seed(body);
   const double height = uniform(rng, 0.97, 1.03);
   const double girth = height * uniform(rng, 0.98, 1.02);
   const double trunk = height * uniform(rng, 0.99, 1.01);
@@ -569,7 +571,7 @@ void emit(const Skeleton& skeleton, const std::vector<MarkerDef>& markers, const
 
 Trial generate(const Options& options) {
   if (!(options.rate_hz > 0)) throw Error("synth: rate_hz must be positive");
-  const Subject subject = draw_subject(options.seed);
+  const Subject subject = draw_subject(options.seed, options.subject);
   const std::vector<MarkerDef> markers = build_markers(kLayout);
 
   Trial trial;

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <cstdio>
 #include <fstream>
 #include <iostream>
 #include <nlohmann/json.hpp>
@@ -68,6 +69,7 @@ For each frame of a labeled trial: strip the labels, shuffle, perturb, label, co
   --trial FILE        labeled TRC or C3D file
   --frames A:B        frame range (default all)
   --json              print one JSON object instead of the table
+  --progress          show live progress on stderr
 )";
 
 constexpr const char* kSynthHelp = R"(usage: mocap synth -o FILE [options]
@@ -148,12 +150,13 @@ std::string lower_extension(const std::string& path) {
 }
 
 int label_command(const Args& args, std::ostream& out) {
-  const Model model = load_model(args.required("model"));
+  const std::string model_path = args.required("model");
   const std::string input = args.required("input"), output = args.required("output");
   const std::string ext = lower_extension(output);
   if (ext != "trc" && ext != "c3d" && ext != "jsonl") {
     throw UsageError("output must end in .trc, .c3d or .jsonl: " + output);
   }
+  const Model model = load_model(model_path);
   const Trial whole = read_trial(input);
   const Trial trial =
       args.has("frames") ? slice(whole, parse_frame_range(*args.get("frames"))) : whole;
@@ -192,11 +195,20 @@ int label_command(const Args& args, std::ostream& out) {
 }
 
 int eval_command(const Args& args, std::ostream& out) {
-  const Model model = load_model(args.required("model"));
-  const Trial trial = read_trial(args.required("trial"));
+  const std::string model_path = args.required("model"), trial_path = args.required("trial");
+  const Model model = load_model(model_path);
+  const Trial trial = read_trial(trial_path);
   EvalOptions options;
   if (auto f = args.get("frames")) options.frames = parse_frame_range(*f);
   options.perturbation = perturbation_from(args);
+  if (args.flag("progress")) {
+    options.progress = [](std::size_t done, std::size_t total, const EvalResult& r) {
+      std::fprintf(stderr, "\r  frame %zu/%zu  accuracy %.4f  wrong_rate %.5f ", done, total,
+                   r.accuracy(), r.wrong_rate());
+      if (done == total) std::fprintf(stderr, "\n");
+      std::fflush(stderr);
+    };
+  }
   const EvalResult result = evaluate(model, trial, options);
   if (args.flag("json")) {
     out << to_json(result).dump() << "\n";
@@ -267,7 +279,7 @@ int run(int argc, const char* const* argv, std::ostream& out, std::ostream& err)
   const std::vector<Command> commands = {
       {"calibrate", kCalibrateHelp, {"trial", "parts", "output"}, {}, calibrate_command, false},
       {"label", kLabelHelp, {"model", "input", "output", "frames"}, {}, label_command, true},
-      {"eval", kEvalHelp, {"model", "trial", "frames"}, {"json"}, eval_command, true},
+      {"eval", kEvalHelp, {"model", "trial", "frames"}, {"json", "progress"}, eval_command, true},
       {"synth",
        kSynthHelp,
        {"output", "frames", "rate", "model-out"},

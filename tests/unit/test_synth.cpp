@@ -41,9 +41,11 @@ struct Layout {
   }
 };
 
+// Each seed also draws its own body, so that the geometric margins are checked on several.
 Trial walk(std::uint64_t seed, std::size_t frames = 2400) {
   mocap::synth::Options options;
   options.seed = seed;
+  options.subject = seed;
   options.frames = frames;
   options.rate_hz = 120;
   return mocap::synth::generate(options);
@@ -52,6 +54,7 @@ Trial walk(std::uint64_t seed, std::size_t frames = 2400) {
 Trial stand(std::uint64_t seed) {
   mocap::synth::Options options;
   options.seed = seed;
+  options.subject = seed;
   options.frames = 1200;
   options.static_pose = true;
   return mocap::synth::generate(options);

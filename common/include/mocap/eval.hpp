@@ -1,5 +1,6 @@
 #pragma once
 
+#include <functional>
 #include <string>
 #include <vector>
 
@@ -48,6 +49,8 @@ class Scorer {
   void add(const Labeling& labeling, const std::vector<int>& truth,
            const std::vector<Vec3>& removed, double micros);
   EvalResult finish();
+  /// Counts so far (times not yet summarised), for progress reports.
+  const EvalResult& partial() const { return result_; }
 
  private:
   const Model& model_;
@@ -62,6 +65,9 @@ struct EvalOptions {
   FrameRange frames;
   Perturbation perturbation;
   LabelerOptions labeler;
+  /// Called every `progress_every` frames and at the end with the frames done and the total.
+  std::function<void(std::size_t, std::size_t, const EvalResult&)> progress;
+  std::size_t progress_every = 100;
 };
 
 /// Strips labels, shuffles, perturbs, labels every frame of the range and scores it.
