@@ -234,6 +234,12 @@ bool labeled(const MarkerLabel& m) { return m.status != MarkerStatus::missing; }
 /// Cost of giving loose marker `m` the position `at`: the summed normalised deviation from the
 /// middle of every link range to a labeled marker; infinity if a range is broken, or if no
 /// range can be checked at all (a loose marker is only ever placed through its links).
+constexpr double kBroken = std::numeric_limits<double>::infinity();
+constexpr double kUnchecked = std::numeric_limits<double>::max();
+// How far from its predicted place a marker kept from the previous frame may be found.
+constexpr double kHintReachMm = 30.0;
+
+/// kBroken if a range is broken, kUnchecked if no link marker is labeled yet.
 double link_cost(const Model& model, const SelectScratch& s, const Labeling& out, int m,
                  const Vec3& at) {
   double cost = 0;
@@ -243,12 +249,12 @@ double link_cost(const Model& model, const SelectScratch& s, const Labeling& out
     const LinkRange& r = model.link_ranges[uz(ri)];
     if (r.a != m || !labeled(out.markers[uz(r.b)])) continue;
     const double d = distance(at, out.markers[uz(r.b)].position);
-    if (!(d >= r.min_mm && d <= r.max_mm)) return std::numeric_limits<double>::infinity();
+    if (!(d >= r.min_mm && d <= r.max_mm)) return kBroken;
     const double mid = 0.5 * (r.min_mm + r.max_mm), half = 0.5 * (r.max_mm - r.min_mm);
     cost += std::abs(d - mid) / std::max(half, 1.0);
     ++checked;
   }
-  return checked ? cost / checked : std::numeric_limits<double>::infinity();
+  return checked ? cost / checked : kUnchecked;
 }
 
 /// Places a loose group (1 or 2 markers) on unused points through its links.
@@ -266,7 +272,8 @@ bool place_loose(const Model& model, const Cloud& cloud, int part_index, SelectS
   for (std::size_t slot = 0; slot < n; ++slot) {
     for (std::size_t i = 0; i < cloud.size; ++i) {
       if (s.owner[i] >= 0 || !is_finite(cloud.points[i])) continue;
-      cost[slot * cloud.size + i] = link_cost(model, s, out, part.markers[slot], cloud.points[i]);
+      const double c = link_cost(model, s, out, part.markers[slot], cloud.points[i]);
+      if (c != kUnchecked) cost[slot * cloud.size + i] = c;  // placed through links only
     }
   }
   auto consider = [&](int count, double c, int p0, int p1) {
@@ -314,51 +321,142 @@ bool place_loose(const Model& model, const Cloud& cloud, int part_index, SelectS
   return true;
 }
 
-/// A rigid part seen on fewer than 3 markers: look for its markers near where they were in the
-/// previous frame, check them against the links, and carry the rest along as estimates.
+/// Where a marker should be now, from the previous frame moving at its last velocity.
+bool predict(const Labeling& previous, int marker, Vec3& at) {
+  const MarkerLabel& prev = previous.markers[uz(marker)];
+  if (!labeled(prev)) return false;
+  at = prev.position;
+  if (is_finite(prev.velocity)) at += prev.velocity;
+  return true;
+}
+
+/// Rotation by the smallest angle that turns direction `from` onto direction `to`.
+Mat3 rotation_between(const Vec3& from, const Vec3& to) {
+  const Vec3 a = from / norm(from), b = to / norm(to);
+  const Vec3 axis = cross(a, b);
+  const double s = norm(axis), c = dot(a, b);
+  if (s < 1e-12) return Mat3{};
+  const double angle = std::atan2(s, c), h = 0.5 * angle;
+  const Vec3 u = axis / s;
+  return to_matrix(Quat{std::cos(h), u.x * std::sin(h), u.y * std::sin(h), u.z * std::sin(h)});
+}
+
+/// A rigid part seen on fewer than 3 markers, kept from the previous frame: its markers are
+/// looked for near their predicted places (last position plus last velocity), two of them at
+/// their template distance if possible, each inside its link ranges. The pose is last frame's,
+/// turned and moved onto the points found; the other markers are estimated from it.
 void keep_from_hint(const Model& model, const Cloud& cloud, int part_index,
                     const Labeling& previous, SelectScratch& s, Labeling& out) {
   const Part& part = model.parts[uz(part_index)];
   const PartPlacement& before = previous.parts[uz(part_index)];
   if (!before.found || before.observed == 0) return;
-  int found = 0;
-  Vec3 shift;
-  for (std::size_t slot = 0; slot < part.size(); ++slot) {
-    const MarkerLabel& prev = previous.markers[uz(part.markers[slot])];
-    if (!labeled(prev)) continue;
-    int best = -1;
-    double best_d2 = std::pow(2 * part.radius[slot], 2);
+  const std::size_t n = part.size();
+  auto& cost = s.loose_cost;
+  cost.assign(n * cloud.size, INFINITY);
+  std::vector<Vec3>& predicted = s.predicted;
+  predicted.assign(n, nan_vec());
+  for (std::size_t slot = 0; slot < n; ++slot) {
+    if (!predict(previous, part.markers[slot], predicted[slot])) continue;
+    const double reach = std::max(2 * part.radius[slot], kHintReachMm);
     for (std::size_t i = 0; i < cloud.size; ++i) {
       if (s.owner[i] >= 0) continue;
-      const double d2 = squared_distance(cloud.points[i], prev.position);
-      if (d2 < best_d2 &&
-          std::isfinite(link_cost(model, s, out, part.markers[slot], cloud.points[i]))) {
-        best_d2 = d2;
-        best = static_cast<int>(i);
+      const double d = distance(cloud.points[i], predicted[slot]);
+      if (!(d < reach)) continue;
+      // Links are checked where they can be; with none labeled the prediction alone decides.
+      const double links = link_cost(model, s, out, part.markers[slot], cloud.points[i]);
+      if (links == kBroken || links == kUnchecked) continue;
+      cost[slot * cloud.size + i] = d / reach;
+    }
+  }
+  // Best pair at its template distance, else the best single point.
+  int best_slot[2] = {-1, -1}, best_point[2] = {-1, -1};
+  double best = INFINITY;
+  for (std::size_t a = 0; a < n; ++a) {
+    for (std::size_t b = a + 1; b < n; ++b) {
+      for (std::size_t i = 0; i < cloud.size; ++i) {
+        const double ci = cost[a * cloud.size + i];
+        if (!std::isfinite(ci)) continue;
+        for (std::size_t j = 0; j < cloud.size; ++j) {
+          const double cj = cost[b * cloud.size + j];
+          if (j == i || !std::isfinite(cj) || ci + cj >= best) continue;
+          const double d = distance(cloud.points[i], cloud.points[j]);
+          if (std::abs(d - part.dist(static_cast<int>(a), static_cast<int>(b))) >
+              part.tol(static_cast<int>(a), static_cast<int>(b))) {
+            continue;
+          }
+          best = ci + cj;
+          best_slot[0] = static_cast<int>(a);
+          best_slot[1] = static_cast<int>(b);
+          best_point[0] = static_cast<int>(i);
+          best_point[1] = static_cast<int>(j);
+        }
       }
     }
-    if (best < 0) continue;
-    s.owner[uz(best)] = part_index;
-    MarkerLabel& m = out.markers[uz(part.markers[slot])];
-    m.position = cloud.points[uz(best)];
-    m.status = MarkerStatus::observed;
-    m.point = best;
-    shift += m.position - prev.position;
-    ++found;
   }
-  if (found == 0) return;
-  shift = shift / found;
+  if (best_slot[0] < 0) {
+    for (std::size_t a = 0; a < n; ++a) {
+      for (std::size_t i = 0; i < cloud.size; ++i) {
+        if (cost[a * cloud.size + i] < best) {
+          best = cost[a * cloud.size + i];
+          best_slot[0] = static_cast<int>(a);
+          best_point[0] = static_cast<int>(i);
+        }
+      }
+    }
+  }
+  if (best_slot[0] < 0) return;
+  const int found = best_slot[1] >= 0 ? 2 : 1;
   PartPlacement& placement = out.parts[uz(part_index)];
   placement.found = true;
   placement.from_hint = true;
   placement.observed = found;
   placement.pose = before.pose;
-  placement.pose.translation += shift;
-  for (std::size_t slot = 0; slot < part.size(); ++slot) {
+  const Vec3 p0 = cloud.points[uz(best_point[0])];
+  if (found == 2) {
+    const Vec3 p1 = cloud.points[uz(best_point[1])];
+    const Vec3 was0 = before.pose.apply(part.shape[uz(best_slot[0])]);
+    const Vec3 was1 = before.pose.apply(part.shape[uz(best_slot[1])]);
+    const Mat3 turn = rotation_between(was1 - was0, p1 - p0);
+    placement.pose.rotation = turn * before.pose.rotation;
+    const Vec3 mid_now = (p0 + p1) * 0.5;
+    placement.pose.translation =
+        mid_now - placement.pose.rotation *
+                      ((part.shape[uz(best_slot[0])] + part.shape[uz(best_slot[1])]) * 0.5);
+  } else {
+    placement.pose.translation += p0 - placement.pose.apply(part.shape[uz(best_slot[0])]);
+  }
+  for (int k = 0; k < found; ++k) {
+    MarkerLabel& m = out.markers[uz(part.markers[uz(best_slot[k])])];
+    m.position = cloud.points[uz(best_point[k])];
+    m.status = MarkerStatus::observed;
+    m.point = best_point[k];
+    s.owner[uz(best_point[k])] = part_index;
+  }
+  // The rest: an unused point where the new pose puts the marker, else an estimate.
+  for (std::size_t slot = 0; slot < n; ++slot) {
     MarkerLabel& m = out.markers[uz(part.markers[slot])];
     if (labeled(m)) continue;
-    m.position = placement.pose.apply(part.shape[slot]);
-    m.status = MarkerStatus::estimated;
+    const Vec3 at = placement.pose.apply(part.shape[slot]);
+    int near = -1;
+    double near_d2 = part.radius[slot] * part.radius[slot];
+    for (std::size_t i = 0; i < cloud.size; ++i) {
+      const double d2 = squared_distance(cloud.points[i], at);
+      if (s.owner[i] < 0 && d2 < near_d2 &&
+          link_cost(model, s, out, part.markers[slot], cloud.points[i]) != kBroken) {
+        near_d2 = d2;
+        near = static_cast<int>(i);
+      }
+    }
+    if (near >= 0) {
+      m.position = cloud.points[uz(near)];
+      m.status = MarkerStatus::observed;
+      m.point = near;
+      s.owner[uz(near)] = part_index;
+      ++placement.observed;
+    } else {
+      m.position = at;
+      m.status = MarkerStatus::estimated;
+    }
   }
 }
 
@@ -474,6 +572,13 @@ void select(const Model& model, const Cloud& cloud, const std::vector<const Cand
 
   for (std::size_t i = 0; i < cloud.size; ++i) {
     if (scratch.owner[i] < 0) out.unlabeled.push_back(static_cast<int>(i));
+  }
+  if (previous && previous->markers.size() == out.markers.size()) {
+    for (std::size_t m = 0; m < out.markers.size(); ++m) {
+      if (labeled(out.markers[m]) && labeled(previous->markers[m])) {
+        out.markers[m].velocity = out.markers[m].position - previous->markers[m].position;
+      }
+    }
   }
 }
 

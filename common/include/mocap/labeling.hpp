@@ -15,7 +15,8 @@ const char* to_string(MarkerStatus status);
 struct MarkerLabel {
   Vec3 position = nan_vec();  ///< the observed point or the estimate; NaN when missing
   MarkerStatus status = MarkerStatus::missing;
-  int point = -1;  ///< index of the input point, -1 unless observed
+  int point = -1;             ///< index of the input point, -1 unless observed
+  Vec3 velocity = nan_vec();  ///< change of position since the previous frame, mm per frame
 };
 
 /// Where a part was placed in one frame.

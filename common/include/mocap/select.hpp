@@ -26,6 +26,7 @@ struct SelectScratch {
   std::vector<std::pair<int, int>> pair_parts;
   std::vector<double> loose_cost;  ///< slots x points, for loose groups
   std::vector<double> owner_fit;   ///< per point: misfit of the part that holds it
+  std::vector<Vec3> predicted;     ///< per slot, for parts kept from the previous frame
 };
 
 /// Chooses one candidate or none per part: no point used twice, every link distance between
