@@ -27,6 +27,10 @@ void validate(const PartsSpec& spec, const std::string& source) {
     if (part.markers.empty()) {
       throw ConfigError(source + ": part \"" + part.name + "\" has no \"markers\"");
     }
+    if (part.markers.size() > kMaxPartMarkers) {
+      throw ConfigError(source + ": part \"" + part.name + "\" has more than " +
+                        std::to_string(kMaxPartMarkers) + " markers");
+    }
     for (const auto& label : part.markers) {
       if (label.empty())
         throw ConfigError(source + ": part \"" + part.name + "\" has an empty label");

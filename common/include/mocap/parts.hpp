@@ -22,6 +22,9 @@ struct PartsSpec {
   std::vector<std::string> labels() const;
 };
 
+/// The most markers one part may have (fits use fixed-size buffers).
+inline constexpr std::size_t kMaxPartMarkers = 64;
+
 /// Checks names: every label in exactly one part, links name known labels of other parts, part
 /// names unique and non-empty. Throws ConfigError naming the offending label or part.
 void validate(const PartsSpec& spec, const std::string& source);
