@@ -79,7 +79,7 @@ void fit_observed(const Part& part, Candidate& c) {
   c.residual_mm = rms_residual(c.pose, from, to, n);
 }
 
-/// Completes a candidate from its seed triangle; false if it is a duplicate of one already kept.
+/// Completes a candidate from its seed triangle: pose, other vertices, final fit and score.
 void place_from_seed(const Part& part, const Cloud& cloud, const SeedTriangle& seed, int p, int q,
                      int r, Candidate& c) {
   const std::size_t n = part.size();
