@@ -33,8 +33,12 @@ double longest_seed_side(const Model& model) {
   return longest;
 }
 
+double slot_misfit(const Part& part, const Candidate& c, std::size_t slot) {
+  return distance(c.pose.apply(part.shape[slot]), c.positions[slot]) / part.radius[slot];
+}
+
 double slot_score(const Part& part, const Candidate& c, std::size_t slot) {
-  const double e = distance(c.pose.apply(part.shape[slot]), c.positions[slot]) / part.radius[slot];
+  const double e = slot_misfit(part, c, slot);
   return 1.0 - kMisfitWeight * std::min(1.0, e * e);
 }
 
@@ -110,7 +114,7 @@ void place_from_seed(const Part& part, const Cloud& cloud, const SeedTriangle& s
     bool dropped = false;
     for (std::size_t s = 0; s < n; ++s) {
       if (c.points[s] < 0 || s == a || s == b || s == cs) continue;
-      if (distance(c.pose.apply(part.shape[s]), c.positions[s]) > part.radius[s]) {
+      if (slot_misfit(part, c, s) > 1.0) {
         c.points[s] = -1;
         dropped = true;
       }

@@ -143,7 +143,6 @@ class Chooser {
   void build_pair_terms() {
     const std::size_t parts = model_.parts.size();
     s_.pair_index.assign(parts * parts, -1);
-    s_.pair_parts.clear();
     std::size_t used = 0;
     for (std::size_t a = 0; a < parts; ++a) {
       for (std::size_t b = 0; b < parts; ++b) {
@@ -159,7 +158,6 @@ class Chooser {
           }
         }
         used += na * nb;
-        s_.pair_parts.push_back({static_cast<int>(a), static_cast<int>(b)});
       }
     }
   }
@@ -231,15 +229,14 @@ class Chooser {
 
 bool labeled(const MarkerLabel& m) { return m.status != MarkerStatus::missing; }
 
-/// Cost of giving loose marker `m` the position `at`: the summed normalised deviation from the
-/// middle of every link range to a labeled marker; infinity if a range is broken, or if no
-/// range can be checked at all (a loose marker is only ever placed through its links).
 constexpr double kBroken = std::numeric_limits<double>::infinity();
 constexpr double kUnchecked = std::numeric_limits<double>::max();
 // How far from its predicted place a marker kept from the previous frame may be found.
 constexpr double kHintReachMm = 30.0;
 
-/// kBroken if a range is broken, kUnchecked if no link marker is labeled yet.
+/// Cost of giving marker `m` the position `at`: the mean normalised deviation from the middle of
+/// every link range to a labeled marker; kBroken if a range is broken, kUnchecked if no link
+/// marker is labeled yet (callers place nothing through links that cannot be checked).
 double link_cost(const Model& model, const SelectScratch& s, const Labeling& out, int m,
                  const Vec3& at) {
   double cost = 0;
@@ -353,16 +350,15 @@ void keep_from_hint(const Model& model, const Cloud& cloud, int part_index,
   const std::size_t n = part.size();
   auto& cost = s.loose_cost;
   cost.assign(n * cloud.size, INFINITY);
-  std::vector<Vec3>& predicted = s.predicted;
-  predicted.assign(n, nan_vec());
   for (std::size_t slot = 0; slot < n; ++slot) {
-    if (!predict(previous, part.markers[slot], predicted[slot])) continue;
+    Vec3 predicted;
+    if (!predict(previous, part.markers[slot], predicted)) continue;
     const double reach = std::max(2 * part.radius[slot], kHintReachMm);
     for (std::size_t i = 0; i < cloud.size; ++i) {
       if (s.owner[i] >= 0) continue;
-      const double d = distance(cloud.points[i], predicted[slot]);
+      const double d = distance(cloud.points[i], predicted);
       if (!(d < reach)) continue;
-      // Links are checked where they can be; with none labeled the prediction alone decides.
+      // The prediction alone is not enough: at least one link range must be checked and hold.
       const double links = link_cost(model, s, out, part.markers[slot], cloud.points[i]);
       if (links == kBroken || links == kUnchecked) continue;
       cost[slot * cloud.size + i] = d / reach;
@@ -510,18 +506,13 @@ void select(const Model& model, const Cloud& cloud, const std::vector<const Cand
   std::fill(scratch.owner.begin(), scratch.owner.end(), -1);
   auto& fit = scratch.owner_fit;
   fit.assign(cloud.size, INFINITY);
-  auto misfit = [&](std::size_t p, std::size_t slot) {
-    const Part& part = model.parts[p];
-    const Candidate& c = (*sets[p])[uz(scratch.best[p])];
-    return distance(c.pose.apply(part.shape[slot]), c.positions[slot]) / part.radius[slot];
-  };
   for (std::size_t p = 0; p < model.parts.size(); ++p) {
     if (scratch.best[p] < 0) continue;
     const Candidate& c = (*sets[p])[uz(scratch.best[p])];
     for (std::size_t slot = 0; slot < c.points.size(); ++slot) {
       const int pt = c.points[slot];
       if (pt < 0) continue;
-      const double e = misfit(p, slot);
+      const double e = slot_misfit(model.parts[p], c, slot);
       if (e < fit[uz(pt)]) {
         fit[uz(pt)] = e;
         scratch.owner[uz(pt)] = static_cast<int>(p);

@@ -62,6 +62,10 @@ void search_part(const Model& model, int part, const Cloud& cloud, const Distanc
 /// The longest distance any seed needs from the table (for DistanceTable::build).
 double longest_seed_side(const Model& model);
 
+/// Distance of an observed slot's point from where the candidate's pose puts the marker, in units
+/// of the marker's lookup radius (1 = at the edge).
+double slot_misfit(const Part& part, const Candidate& c, std::size_t slot);
+
 /// What one observed slot adds to a candidate's score: 1, less its squared misfit normalised by
 /// the marker's radius (times kMisfitWeight), so a point at the edge of the radius adds little.
 double slot_score(const Part& part, const Candidate& c, std::size_t slot);

@@ -1,6 +1,5 @@
 #pragma once
 
-#include <utility>
 #include <vector>
 
 #include "mocap/labeling.hpp"
@@ -23,10 +22,8 @@ struct SelectScratch {
   std::vector<std::vector<double>> scores;       ///< per part, per candidate
   std::vector<int> pair_index;                   ///< parts x parts: offset into pair_terms or -1
   std::vector<double> pair_terms;                ///< per linked part pair: candidates x candidates
-  std::vector<std::pair<int, int>> pair_parts;
-  std::vector<double> loose_cost;  ///< slots x points, for loose groups
-  std::vector<double> owner_fit;   ///< per point: misfit of the part that holds it
-  std::vector<Vec3> predicted;     ///< per slot, for parts kept from the previous frame
+  std::vector<double> loose_cost;                ///< slots x points, for loose groups
+  std::vector<double> owner_fit;                 ///< per point: misfit of the part that holds it
 };
 
 /// Chooses one candidate or none per part: no point used twice, every link distance between
