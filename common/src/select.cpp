@@ -34,10 +34,11 @@ constexpr double kLinkAllowanceMm = 20.0;
 constexpr double kLinkScaleMm = 60.0;
 constexpr double kLinkPenaltyCap = 0.5;
 
-/// How far the link marker at `at` falls from where calibration saw it in the candidate's frame.
-double exemplar_penalty(const PartLink& link, const Candidate& c, const Vec3& at) {
+/// How far the link marker at `at` falls from where calibration saw it in the frame of a part
+/// placed at `pose`.
+double exemplar_penalty(const PartLink& link, const Pose& pose, const Vec3& at) {
   if (link.exemplars.empty()) return 0;
-  const Vec3 local = c.pose.rotation.transposed() * (at - c.pose.translation);
+  const Vec3 local = pose.rotation.transposed() * (at - pose.translation);
   double best = INFINITY;
   constexpr double kFree = kLinkAllowanceMm * kLinkAllowanceMm;
   for (const auto& e : link.exemplars) {
@@ -131,11 +132,11 @@ class Chooser {
     double penalty = 0;
     for (const auto& link : model_.parts[uz(a)].links) {
       if (link.other_part == b)
-        penalty += exemplar_penalty(link, ca, cb.positions[uz(link.other_slot)]);
+        penalty += exemplar_penalty(link, ca.pose, cb.positions[uz(link.other_slot)]);
     }
     for (const auto& link : model_.parts[uz(b)].links) {
       if (link.other_part == a)
-        penalty += exemplar_penalty(link, cb, ca.positions[uz(link.other_slot)]);
+        penalty += exemplar_penalty(link, cb.pose, ca.positions[uz(link.other_slot)]);
     }
     return penalty;
   }
@@ -456,6 +457,77 @@ void keep_from_hint(const Model& model, const Cloud& cloud, int part_index,
   }
 }
 
+/// Labeling-element penalty of placing rigid part `p` as candidate `c`, against every labeled
+/// marker of the final frame: its own links, and the links of placed rigid parts that name it.
+/// +inf if a link range to a labeled marker is broken.
+double final_link_penalty(const Model& model, const SelectScratch& s, const Labeling& out,
+                          std::size_t p, const Candidate& c) {
+  const Part& part = model.parts[p];
+  for (std::size_t slot = 0; slot < part.size(); ++slot) {
+    if (link_cost(model, s, out, part.markers[slot], c.positions[slot]) == kBroken) return INFINITY;
+  }
+  double penalty = 0;
+  for (const auto& link : part.links) {
+    const MarkerLabel& m = out.markers[uz(link.marker)];
+    if (labeled(m)) penalty += exemplar_penalty(link, c.pose, m.position);
+  }
+  for (std::size_t q = 0; q < model.parts.size(); ++q) {
+    if (q == p || !model.parts[q].rigid() || !out.parts[q].found) continue;
+    for (const auto& link : model.parts[q].links) {
+      if (uz(link.other_part) == p) {
+        penalty += exemplar_penalty(link, out.parts[q].pose, c.positions[uz(link.other_slot)]);
+      }
+    }
+  }
+  return penalty;
+}
+
+/// The selection saw only the rigid parts it chose. Once loose groups and parts kept from the
+/// previous frame are placed too, each chosen part may switch to another candidate on exactly
+/// the same points (a permutation, such as two wrist markers swapped) whose labeling elements
+/// agree better with everything now labeled.
+void refine_permutations(const Model& model, const std::vector<const CandidateSet*>& sets,
+                         SelectScratch& s, Labeling& out) {
+  auto same_points = [](const Candidate& a, const Candidate& b) {
+    if (a.observed != b.observed) return false;
+    for (int pt : a.points) {
+      if (pt >= 0 && std::find(b.points.begin(), b.points.end(), pt) == b.points.end())
+        return false;
+    }
+    return true;
+  };
+  for (std::size_t p = 0; p < model.parts.size(); ++p) {
+    const int chosen = s.best[p];
+    if (chosen < 0 || out.parts[p].from_hint) continue;
+    const CandidateSet& set = *sets[p];
+    const Candidate& current = set[uz(chosen)];
+    // Only a candidate whose points all stayed with this part can be permuted safely.
+    if (out.parts[p].observed != current.observed) continue;
+    std::size_t best = uz(chosen);
+    double best_value = current.score - final_link_penalty(model, s, out, p, current);
+    for (std::size_t j = 0; j < set.size(); ++j) {
+      if (j == uz(chosen) || !same_points(set[j], current)) continue;
+      const double value = set[j].score - final_link_penalty(model, s, out, p, set[j]);
+      if (value > best_value) {
+        best_value = value;
+        best = j;
+      }
+    }
+    if (best == uz(chosen)) continue;
+    const Part& part = model.parts[p];
+    const Candidate& c = set[best];
+    s.best[p] = static_cast<int>(best);
+    out.parts[p].pose = c.pose;
+    out.parts[p].residual_mm = c.residual_mm;
+    for (std::size_t slot = 0; slot < part.size(); ++slot) {
+      MarkerLabel& m = out.markers[uz(part.markers[slot])];
+      m.point = c.points[slot];
+      m.position = c.positions[slot];
+      m.status = c.points[slot] >= 0 ? MarkerStatus::observed : MarkerStatus::estimated;
+    }
+  }
+}
+
 void index_ranges(const Model& model, SelectScratch& s) {
   if (s.ranges_by_part.size() == model.parts.size()) return;
   s.ranges_by_part.assign(model.parts.size(), {});
@@ -560,6 +632,8 @@ void select(const Model& model, const Cloud& cloud, const std::vector<const Cand
       }
     }
   }
+
+  refine_permutations(model, sets, scratch, out);
 
   for (std::size_t i = 0; i < cloud.size; ++i) {
     if (scratch.owner[i] < 0) out.unlabeled.push_back(static_cast<int>(i));
