@@ -234,6 +234,12 @@ constexpr double kBroken = std::numeric_limits<double>::infinity();
 constexpr double kUnchecked = std::numeric_limits<double>::max();
 // How far from its predicted place a marker kept from the previous frame may be found.
 constexpr double kHintReachMm = 30.0;
+// Added to the cost of such a point when none of its links can be checked.
+constexpr double kUncheckedHint = 1.0;
+// Cost of a point found through its links alone, with no prediction from the previous frame.
+constexpr double kUnpredicted = 2.0;
+// A pair whose swapped assignment costs less than this more is ambiguous.
+constexpr double kAmbiguousCost = 0.25;
 
 /// Cost of giving marker `m` the position `at`: the mean normalised deviation from the middle of
 /// every link range to a labeled marker; kBroken if a range is broken, kUnchecked if no link
@@ -319,6 +325,14 @@ bool place_loose(const Model& model, const Cloud& cloud, int part_index, SelectS
   return true;
 }
 
+/// Has any marker of part p a label in this frame?
+bool labeled_any(const Model& model, const Labeling& out, std::size_t p) {
+  for (int m : model.parts[p].markers) {
+    if (labeled(out.markers[uz(m)])) return true;
+  }
+  return false;
+}
+
 /// Where a marker should be now, from the previous frame moving at its last velocity.
 bool predict(const Labeling& previous, int marker, Vec3& at) {
   const MarkerLabel& prev = previous.markers[uz(marker)];
@@ -339,30 +353,36 @@ Mat3 rotation_between(const Vec3& from, const Vec3& to) {
   return to_matrix(Quat{std::cos(h), u.x * std::sin(h), u.y * std::sin(h), u.z * std::sin(h)});
 }
 
-/// A rigid part seen on fewer than 3 markers, kept from the previous frame: its markers are
-/// looked for near their predicted places (last position plus last velocity), two of them at
-/// their template distance if possible, each inside its link ranges. The pose is last frame's,
-/// turned and moved onto the points found; the other markers are estimated from it.
-void keep_from_hint(const Model& model, const Cloud& cloud, int part_index,
-                    const Labeling& previous, SelectScratch& s, Labeling& out) {
+/// A rigid part seen on fewer than 3 markers. Its markers are looked for near their predicted
+/// places (last frame's position plus last velocity), or, without a prediction, anywhere inside
+/// their link ranges; two of them at their template distance if possible, else one near its
+/// prediction. With last frame's pose, turned and moved onto the points found, the part is placed
+/// and its other markers estimated; without it the points found are labeled and the part stays
+/// unplaced (two points do not fix a pose).
+void place_partial(const Model& model, const Cloud& cloud, int part_index, const Labeling* previous,
+                   SelectScratch& s, Labeling& out) {
   const Part& part = model.parts[uz(part_index)];
-  const PartPlacement& before = previous.parts[uz(part_index)];
-  if (!before.found || before.observed == 0) return;
   const std::size_t n = part.size();
   auto& cost = s.loose_cost;
   cost.assign(n * cloud.size, INFINITY);
   for (std::size_t slot = 0; slot < n; ++slot) {
     Vec3 predicted;
-    if (!predict(previous, part.markers[slot], predicted)) continue;
+    const bool near = previous && predict(*previous, part.markers[slot], predicted);
     const double reach = std::max(2 * part.radius[slot], kHintReachMm);
     for (std::size_t i = 0; i < cloud.size; ++i) {
-      if (s.owner[i] >= 0) continue;
-      const double d = distance(cloud.points[i], predicted);
-      if (!(d < reach)) continue;
-      // The prediction alone is not enough: at least one link range must be checked and hold.
+      if (s.owner[i] >= 0 || !is_finite(cloud.points[i])) continue;
+      // A broken link range rules a point out. A point near its prediction whose links cannot
+      // be checked yet may still be half of a pair, at a higher cost, never alone; a point with
+      // no prediction needs its links, and costs more than any predicted one.
       const double links = link_cost(model, s, out, part.markers[slot], cloud.points[i]);
-      if (links == kBroken || links == kUnchecked) continue;
-      cost[slot * cloud.size + i] = d / reach;
+      if (links == kBroken) continue;
+      if (near) {
+        const double d = distance(cloud.points[i], predicted);
+        if (!(d < reach)) continue;
+        cost[slot * cloud.size + i] = d / reach + (links == kUnchecked ? kUncheckedHint : 0.0);
+      } else if (links != kUnchecked) {
+        cost[slot * cloud.size + i] = kUnpredicted + links;
+      }
     }
   }
   // Best pair at its template distance, else the best single point.
@@ -390,10 +410,26 @@ void keep_from_hint(const Model& model, const Cloud& cloud, int part_index,
       }
     }
   }
+  if (best_slot[1] >= 0) {
+    // The same two points given to two other markers of the part (or swapped) at their template
+    // distance: if that fits about as well, the evidence cannot tell which markers these are,
+    // and neither is labeled.
+    const auto i = uz(best_point[0]), j = uz(best_point[1]);
+    const double dij = distance(cloud.points[i], cloud.points[j]);
+    for (std::size_t a = 0; a < n; ++a) {
+      for (std::size_t b = 0; b < n; ++b) {
+        if (a == b || (a == uz(best_slot[0]) && b == uz(best_slot[1]))) continue;
+        const double alt = cost[a * cloud.size + i] + cost[b * cloud.size + j];
+        if (!(alt < best + kAmbiguousCost)) continue;
+        const int ai = static_cast<int>(a), bi = static_cast<int>(b);
+        if (std::abs(dij - part.dist(ai, bi)) <= part.tol(ai, bi)) return;
+      }
+    }
+  }
   if (best_slot[0] < 0) {
     for (std::size_t a = 0; a < n; ++a) {
       for (std::size_t i = 0; i < cloud.size; ++i) {
-        if (cost[a * cloud.size + i] < best) {
+        if (cost[a * cloud.size + i] < std::min(best, kUncheckedHint)) {
           best = cost[a * cloud.size + i];
           best_slot[0] = static_cast<int>(a);
           best_point[0] = static_cast<int>(i);
@@ -403,31 +439,33 @@ void keep_from_hint(const Model& model, const Cloud& cloud, int part_index,
   }
   if (best_slot[0] < 0) return;
   const int found = best_slot[1] >= 0 ? 2 : 1;
-  PartPlacement& placement = out.parts[uz(part_index)];
-  placement.found = true;
-  placement.from_hint = true;
-  placement.observed = found;
-  placement.pose = before.pose;
-  const Vec3 p0 = cloud.points[uz(best_point[0])];
-  if (found == 2) {
-    const Vec3 p1 = cloud.points[uz(best_point[1])];
-    const Vec3 was0 = before.pose.apply(part.shape[uz(best_slot[0])]);
-    const Vec3 was1 = before.pose.apply(part.shape[uz(best_slot[1])]);
-    const Mat3 turn = rotation_between(was1 - was0, p1 - p0);
-    placement.pose.rotation = turn * before.pose.rotation;
-    const Vec3 mid_now = (p0 + p1) * 0.5;
-    placement.pose.translation =
-        mid_now - placement.pose.rotation *
-                      ((part.shape[uz(best_slot[0])] + part.shape[uz(best_slot[1])]) * 0.5);
-  } else {
-    placement.pose.translation += p0 - placement.pose.apply(part.shape[uz(best_slot[0])]);
-  }
   for (int k = 0; k < found; ++k) {
     MarkerLabel& m = out.markers[uz(part.markers[uz(best_slot[k])])];
     m.position = cloud.points[uz(best_point[k])];
     m.status = MarkerStatus::observed;
     m.point = best_point[k];
     s.owner[uz(best_point[k])] = part_index;
+  }
+  const PartPlacement* before = previous ? &previous->parts[uz(part_index)] : nullptr;
+  if (!before || !before->found) return;
+  PartPlacement& placement = out.parts[uz(part_index)];
+  placement.found = true;
+  placement.from_hint = true;
+  placement.observed = found;
+  placement.pose = before->pose;
+  const Vec3 p0 = cloud.points[uz(best_point[0])];
+  if (found == 2) {
+    const Vec3 p1 = cloud.points[uz(best_point[1])];
+    const Vec3 was0 = before->pose.apply(part.shape[uz(best_slot[0])]);
+    const Vec3 was1 = before->pose.apply(part.shape[uz(best_slot[1])]);
+    const Mat3 turn = rotation_between(was1 - was0, p1 - p0);
+    placement.pose.rotation = turn * before->pose.rotation;
+    const Vec3 mid_now = (p0 + p1) * 0.5;
+    placement.pose.translation =
+        mid_now - placement.pose.rotation *
+                      ((part.shape[uz(best_slot[0])] + part.shape[uz(best_slot[1])]) * 0.5);
+  } else {
+    placement.pose.translation += p0 - placement.pose.apply(part.shape[uz(best_slot[0])]);
   }
   // The rest: an unused point where the new pose puts the marker, else an estimate.
   for (std::size_t slot = 0; slot < n; ++slot) {
@@ -616,19 +654,15 @@ void select(const Model& model, const Cloud& cloud, const std::vector<const Cand
     }
   }
 
-  if (hint) {
-    for (std::size_t p = 0; p < model.parts.size(); ++p) {
-      if (model.parts[p].rigid() && !out.parts[p].found) {
-        keep_from_hint(model, cloud, static_cast<int>(p), *previous, scratch, out);
-      }
-    }
-  }
-
-  // Loose groups can link to each other: two passes let a chain of them resolve.
+  // Parts kept from the previous frame and loose groups can link to each other: two passes let
+  // a chain of them resolve.
   for (int pass = 0; pass < 2; ++pass) {
     for (std::size_t p = 0; p < model.parts.size(); ++p) {
-      if (!model.parts[p].rigid() && !out.parts[p].found) {
+      if (out.parts[p].found) continue;
+      if (!model.parts[p].rigid()) {
         place_loose(model, cloud, static_cast<int>(p), scratch, out);
+      } else if (!labeled_any(model, out, p)) {
+        place_partial(model, cloud, static_cast<int>(p), hint ? previous : nullptr, scratch, out);
       }
     }
   }
