@@ -234,6 +234,8 @@ constexpr double kBroken = std::numeric_limits<double>::infinity();
 constexpr double kUnchecked = std::numeric_limits<double>::max();
 // How far from its predicted place a marker kept from the previous frame may be found.
 constexpr double kHintReachMm = 30.0;
+// The largest plausible marker movement between two frames (10 m/s at 40 Hz).
+constexpr double kMaxStepMm = 250.0;
 // Added to the cost of such a point when none of its links can be checked.
 constexpr double kUncheckedHint = 1.0;
 // Cost of a point found through its links alone, with no prediction from the previous frame.
@@ -333,12 +335,15 @@ bool labeled_any(const Model& model, const Labeling& out, std::size_t p) {
   return false;
 }
 
-/// Where a marker should be now, from the previous frame moving at its last velocity.
+/// Where a marker should be now, from where it was seen in the previous frame, moving at its last
+/// velocity.
 bool predict(const Labeling& previous, int marker, Vec3& at) {
   const MarkerLabel& prev = previous.markers[uz(marker)];
-  if (!labeled(prev)) return false;
+  // Only what was seen: an estimate carried over frames drifts with every frame.
+  if (prev.status != MarkerStatus::observed) return false;
   at = prev.position;
-  if (is_finite(prev.velocity)) at += prev.velocity;
+  // A jump larger than any body moves between frames means one of the two frames was wrong.
+  if (is_finite(prev.velocity) && norm(prev.velocity) < kMaxStepMm) at += prev.velocity;
   return true;
 }
 
