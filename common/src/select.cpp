@@ -417,19 +417,28 @@ void place_partial(const Model& model, const Cloud& cloud, int part_index, const
   }
   if (best_slot[1] >= 0) {
     // The same two points given to two other markers of the part (or swapped) at their template
-    // distance: if that fits about as well, the evidence cannot tell which markers these are,
-    // and neither is labeled.
+    // distance: if that fits about as well, the evidence cannot tell which markers these are.
+    // Only a point that keeps its marker in every such reading is labeled.
     const auto i = uz(best_point[0]), j = uz(best_point[1]);
     const double dij = distance(cloud.points[i], cloud.points[j]);
+    bool keep[2] = {true, true};
     for (std::size_t a = 0; a < n; ++a) {
       for (std::size_t b = 0; b < n; ++b) {
         if (a == b || (a == uz(best_slot[0]) && b == uz(best_slot[1]))) continue;
         const double alt = cost[a * cloud.size + i] + cost[b * cloud.size + j];
         if (!(alt < best + kAmbiguousCost)) continue;
         const int ai = static_cast<int>(a), bi = static_cast<int>(b);
-        if (std::abs(dij - part.dist(ai, bi)) <= part.tol(ai, bi)) return;
+        if (std::abs(dij - part.dist(ai, bi)) > part.tol(ai, bi)) continue;
+        keep[0] = keep[0] && a == uz(best_slot[0]);
+        keep[1] = keep[1] && b == uz(best_slot[1]);
       }
     }
+    if (!keep[0] && !keep[1]) return;
+    if (!keep[0]) {
+      best_slot[0] = best_slot[1];
+      best_point[0] = best_point[1];
+    }
+    if (!keep[0] || !keep[1]) best_slot[1] = best_point[1] = -1;
   }
   if (best_slot[0] < 0) {
     for (std::size_t a = 0; a < n; ++a) {
