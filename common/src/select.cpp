@@ -122,9 +122,8 @@ class Chooser {
   /// between them is broken.
   double pair_term(int a, int i, int b, int j) const {
     const Candidate &ca = cand(a, i), &cb = cand(b, j);
-    for (int ri : s_.ranges_by_part[uz(a)]) {
+    for (int ri : model_.pair_ranges[uz(a) * model_.parts.size() + uz(b)]) {
       const LinkRange& r = model_.link_ranges[uz(ri)];
-      if (model_.marker_part[uz(r.b)] != b) continue;
       const double d = distance(ca.positions[uz(model_.marker_slot[uz(r.a)])],
                                 cb.positions[uz(model_.marker_slot[uz(r.b)])]);
       if (!(d >= r.min_mm && d <= r.max_mm)) return INFINITY;
@@ -148,7 +147,7 @@ class Chooser {
     for (std::size_t a = 0; a < parts; ++a) {
       for (std::size_t b = 0; b < parts; ++b) {
         if (a == b || !sets_[a] || !sets_[b] || sets_[a]->empty() || sets_[b]->empty()) continue;
-        if (!linked(static_cast<int>(a), static_cast<int>(b))) continue;
+        if (!model_.pair_linked[a * parts + b]) continue;
         const std::size_t na = sets_[a]->size(), nb = sets_[b]->size();
         if (s_.pair_terms.size() < used + na * nb) s_.pair_terms.resize(used + na * nb);
         s_.pair_index[a * parts + b] = static_cast<int>(used);
@@ -161,19 +160,6 @@ class Chooser {
         used += na * nb;
       }
     }
-  }
-
-  bool linked(int a, int b) const {
-    for (int ri : s_.ranges_by_part[uz(a)]) {
-      if (model_.marker_part[uz(model_.link_ranges[uz(ri)].b)] == b) return true;
-    }
-    for (const auto& link : model_.parts[uz(a)].links) {
-      if (link.other_part == b) return true;
-    }
-    for (const auto& link : model_.parts[uz(b)].links) {
-      if (link.other_part == a) return true;
-    }
-    return false;
   }
 
   /// Sum of pair terms of candidate i of `part` with every chosen linked part. Each pair's term
@@ -246,12 +232,11 @@ constexpr double kAmbiguousCost = 0.25;
 /// Cost of giving marker `m` the position `at`: the mean normalised deviation from the middle of
 /// every link range to a labeled marker; kBroken if a range is broken, kUnchecked if no link
 /// marker is labeled yet (callers place nothing through links that cannot be checked).
-double link_cost(const Model& model, const SelectScratch& s, const Labeling& out, int m,
-                 const Vec3& at) {
+double link_cost(const Model& model, const Labeling& out, int m, const Vec3& at) {
   double cost = 0;
   int checked = 0;
   const int part = model.marker_part[uz(m)];
-  for (int ri : s.ranges_by_part[uz(part)]) {
+  for (int ri : model.part_ranges[uz(part)]) {
     const LinkRange& r = model.link_ranges[uz(ri)];
     if (r.a != m || !labeled(out.markers[uz(r.b)])) continue;
     const double d = distance(at, out.markers[uz(r.b)].position);
@@ -278,7 +263,7 @@ bool place_loose(const Model& model, const Cloud& cloud, int part_index, SelectS
   for (std::size_t slot = 0; slot < n; ++slot) {
     for (std::size_t i = 0; i < cloud.size; ++i) {
       if (s.owner[i] >= 0 || !is_finite(cloud.points[i])) continue;
-      const double c = link_cost(model, s, out, part.markers[slot], cloud.points[i]);
+      const double c = link_cost(model, out, part.markers[slot], cloud.points[i]);
       if (c != kUnchecked) cost[slot * cloud.size + i] = c;  // placed through links only
     }
   }
@@ -379,7 +364,7 @@ void place_partial(const Model& model, const Cloud& cloud, int part_index, const
       // A broken link range rules a point out. A point near its prediction whose links cannot
       // be checked yet may still be half of a pair, at a higher cost, never alone; a point with
       // no prediction needs its links, and costs more than any predicted one.
-      const double links = link_cost(model, s, out, part.markers[slot], cloud.points[i]);
+      const double links = link_cost(model, out, part.markers[slot], cloud.points[i]);
       if (links == kBroken) continue;
       if (near) {
         const double d = distance(cloud.points[i], predicted);
@@ -491,7 +476,7 @@ void place_partial(const Model& model, const Cloud& cloud, int part_index, const
     for (std::size_t i = 0; i < cloud.size; ++i) {
       const double d2 = squared_distance(cloud.points[i], at);
       if (s.owner[i] < 0 && d2 < near_d2 &&
-          link_cost(model, s, out, part.markers[slot], cloud.points[i]) != kBroken) {
+          link_cost(model, out, part.markers[slot], cloud.points[i]) != kBroken) {
         near_d2 = d2;
         near = static_cast<int>(i);
       }
@@ -512,11 +497,11 @@ void place_partial(const Model& model, const Cloud& cloud, int part_index, const
 /// Labeling-element penalty of placing rigid part `p` as candidate `c`, against every labeled
 /// marker of the final frame: its own links, and the links of placed rigid parts that name it.
 /// +inf if a link range to a labeled marker is broken.
-double final_link_penalty(const Model& model, const SelectScratch& s, const Labeling& out,
-                          std::size_t p, const Candidate& c) {
+double final_link_penalty(const Model& model, const Labeling& out, std::size_t p,
+                          const Candidate& c) {
   const Part& part = model.parts[p];
   for (std::size_t slot = 0; slot < part.size(); ++slot) {
-    if (link_cost(model, s, out, part.markers[slot], c.positions[slot]) == kBroken) return INFINITY;
+    if (link_cost(model, out, part.markers[slot], c.positions[slot]) == kBroken) return INFINITY;
   }
   double penalty = 0;
   for (const auto& link : part.links) {
@@ -556,10 +541,10 @@ void refine_permutations(const Model& model, const std::vector<const CandidateSe
     // Only a candidate whose points all stayed with this part can be permuted safely.
     if (out.parts[p].observed != current.observed) continue;
     std::size_t best = uz(chosen);
-    double best_value = current.score - final_link_penalty(model, s, out, p, current);
+    double best_value = current.score - final_link_penalty(model, out, p, current);
     for (std::size_t j = 0; j < set.size(); ++j) {
       if (j == uz(chosen) || !same_points(set[j], current)) continue;
-      const double value = set[j].score - final_link_penalty(model, s, out, p, set[j]);
+      const double value = set[j].score - final_link_penalty(model, out, p, set[j]);
       if (value > best_value) {
         best_value = value;
         best = j;
@@ -580,22 +565,12 @@ void refine_permutations(const Model& model, const std::vector<const CandidateSe
   }
 }
 
-void index_ranges(const Model& model, SelectScratch& s) {
-  if (s.ranges_by_part.size() == model.parts.size()) return;
-  s.ranges_by_part.assign(model.parts.size(), {});
-  for (std::size_t i = 0; i < model.link_ranges.size(); ++i) {
-    const int part = model.marker_part[uz(model.link_ranges[i].a)];
-    s.ranges_by_part[uz(part)].push_back(static_cast<int>(i));
-  }
-}
-
 }  // namespace
 
 void select(const Model& model, const Cloud& cloud, const std::vector<const CandidateSet*>& sets,
             const Labeling* previous, Labeling& out, SelectScratch& scratch,
             const SelectOptions& options) {
   out.reset(model.marker_count(), model.parts.size());
-  index_ranges(model, scratch);
   const bool hint =
       options.use_hint && previous && previous->markers.size() == model.marker_count();
 

@@ -73,6 +73,11 @@ struct Model {
   std::vector<Part> parts;
   std::vector<LinkRange> link_ranges;
   CalibrationSettings settings;
+
+  // Derived by index():
+  std::vector<std::vector<int>> part_ranges;  ///< per part: link_ranges whose `a` is in it
+  std::vector<std::vector<int>> pair_ranges;  ///< parts x parts: link_ranges from a to b
+  std::vector<char> pair_linked;  ///< parts x parts: a range or a link joins the two parts
   std::string info_json;  ///< free-form provenance (trials used, ignored labels), kept as JSON text
 
   std::size_t marker_count() const { return markers.size(); }

@@ -18,12 +18,11 @@ struct SelectOptions {
 struct SelectScratch {
   std::vector<int> order, chosen, best, owner;
   std::vector<double> bound;
-  std::vector<std::vector<int>> ranges_by_part;  ///< link ranges touching each part
-  std::vector<std::vector<double>> scores;       ///< per part, per candidate
-  std::vector<int> pair_index;                   ///< parts x parts: offset into pair_terms or -1
-  std::vector<double> pair_terms;                ///< per linked part pair: candidates x candidates
-  std::vector<double> loose_cost;                ///< slots x points, for loose groups
-  std::vector<double> owner_fit;                 ///< per point: misfit of the part that holds it
+  std::vector<std::vector<double>> scores;  ///< per part, per candidate
+  std::vector<int> pair_index;              ///< parts x parts: offset into pair_terms or -1
+  std::vector<double> pair_terms;           ///< per linked part pair: candidates x candidates
+  std::vector<double> loose_cost;           ///< slots x points, for loose groups
+  std::vector<double> owner_fit;            ///< per point: misfit of the part that holds it
 };
 
 /// Chooses one candidate or none per part: no point used twice, every link distance between
