@@ -158,11 +158,14 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
     const double dbc = part.dist(seed.b, seed.c), tbc = part.tol(seed.b, seed.c);
     const auto sa = static_cast<std::size_t>(seed.a), sb = static_cast<std::size_t>(seed.b),
                sc = static_cast<std::size_t>(seed.c);
+    const auto fac = static_cast<float>(dac), ftac = static_cast<float>(tac);
+    const auto fbc = static_cast<float>(dbc), ftbc = static_cast<float>(tbc);
     auto try_oriented = [&](int p, int q) {
       const float* rp = table.row(static_cast<std::size_t>(p));
       const float* rq = table.row(static_cast<std::size_t>(q));
       for (std::size_t r = 0; r < cloud.size; ++r) {
-        if (!(std::abs(rp[r] - dac) <= tac) || !(std::abs(rq[r] - dbc) <= tbc)) continue;
+        // Both sides in one test, in float like the table: this loop is the search's hot path.
+        if (!((std::abs(rp[r] - fac) <= ftac) & (std::abs(rq[r] - fbc) <= ftbc))) continue;
         if (static_cast<int>(r) == p || static_cast<int>(r) == q) continue;
         const int ri = static_cast<int>(r);
         // Another seed of this part already found the placement holding this triangle.
