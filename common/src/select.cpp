@@ -51,9 +51,12 @@ double exemplar_penalty(const PartLink& link, const Pose& pose, const Vec3& at) 
 
 std::size_t uz(int v) { return static_cast<std::size_t>(v); }
 
+// Marks a pair term not yet computed (terms are >= 0 or +inf).
+constexpr double kNotComputed = -1.0;
+
 /// Branch and bound over the parts' candidates; all state lives in the scratch buffers.
 /// Pairwise terms between linked parts (broken link ranges, labeling-element penalties) are
-/// computed once per candidate pair before the search, so a node costs table look-ups only.
+/// computed once per candidate pair, the first time the search needs them.
 class Chooser {
  public:
   Chooser(const Model& model, const std::vector<const CandidateSet*>& sets,
@@ -140,6 +143,8 @@ class Chooser {
     return penalty;
   }
 
+  /// Lays out a table per linked part pair; the terms themselves are computed when the search
+  /// first needs them (most pairs of candidates are never looked at).
   void build_pair_terms() {
     const std::size_t parts = model_.parts.size();
     s_.pair_index.assign(parts * parts, -1);
@@ -148,18 +153,11 @@ class Chooser {
       for (std::size_t b = 0; b < parts; ++b) {
         if (a == b || !sets_[a] || !sets_[b] || sets_[a]->empty() || sets_[b]->empty()) continue;
         if (!model_.pair_linked[a * parts + b]) continue;
-        const std::size_t na = sets_[a]->size(), nb = sets_[b]->size();
-        if (s_.pair_terms.size() < used + na * nb) s_.pair_terms.resize(used + na * nb);
         s_.pair_index[a * parts + b] = static_cast<int>(used);
-        for (std::size_t i = 0; i < na; ++i) {
-          for (std::size_t j = 0; j < nb; ++j) {
-            s_.pair_terms[used + i * nb + j] = pair_term(static_cast<int>(a), static_cast<int>(i),
-                                                         static_cast<int>(b), static_cast<int>(j));
-          }
-        }
-        used += na * nb;
+        used += sets_[a]->size() * sets_[b]->size();
       }
     }
+    s_.pair_terms.assign(used, kNotComputed);
   }
 
   /// Sum of pair terms of candidate i of `part` with every chosen linked part. Each pair's term
@@ -172,7 +170,9 @@ class Chooser {
       if (j < 0) continue;
       const int at = s_.pair_index[uz(part) * parts + q];
       if (at < 0) continue;
-      cost += s_.pair_terms[uz(at) + uz(i) * sets_[q]->size() + uz(j)];
+      double& term = s_.pair_terms[uz(at) + uz(i) * sets_[q]->size() + uz(j)];
+      if (term == kNotComputed) term = pair_term(part, i, static_cast<int>(q), j);
+      cost += term;
       if (!std::isfinite(cost)) return cost;
     }
     return cost;
