@@ -57,10 +57,17 @@ bool uses(const Candidate& c, int point) {
 }
 
 /// Nearest observed point to `at` within `radius`, not already in `c`; -1 if none.
-int nearest_free(const Cloud& cloud, const Candidate& c, const Vec3& at, double radius) {
+/// `anchor` is a point of the candidate: by the triangle inequality a point within `radius` of
+/// `at` is within `radius` of |at - anchor| from it, which the table's row answers cheaply.
+int nearest_free(const Cloud& cloud, const DistanceTable& table, const Candidate& c, const Vec3& at,
+                 double radius, int anchor) {
   int best = -1;
   double best_d2 = radius * radius;
+  const float* row = table.row(static_cast<std::size_t>(anchor));
+  const auto reach = static_cast<float>(distance(at, cloud.points[anchor]));
+  const auto slack = static_cast<float>(radius) + 1e-3f;  // float rounding of the table
   for (std::size_t i = 0; i < cloud.size; ++i) {
+    if (!(std::abs(row[i] - reach) <= slack)) continue;
     const double d2 = squared_distance(cloud.points[i], at);
     if (d2 < best_d2 && !uses(c, static_cast<int>(i))) {
       best_d2 = d2;
@@ -84,8 +91,8 @@ void fit_observed(const Part& part, Candidate& c) {
 }
 
 /// Completes a candidate from its seed triangle: pose, other vertices, final fit and score.
-void place_from_seed(const Part& part, const Cloud& cloud, const SeedTriangle& seed, int p, int q,
-                     int r, Candidate& c) {
+void place_from_seed(const Part& part, const Cloud& cloud, const DistanceTable& table,
+                     const SeedTriangle& seed, int p, int q, int r, Candidate& c) {
   const std::size_t n = part.size();
   const auto a = static_cast<std::size_t>(seed.a), b = static_cast<std::size_t>(seed.b),
              cs = static_cast<std::size_t>(seed.c);
@@ -102,7 +109,7 @@ void place_from_seed(const Part& part, const Cloud& cloud, const SeedTriangle& s
   bool grew = false;
   for (std::size_t s = 0; s < n; ++s) {
     if (c.points[s] >= 0) continue;
-    const int found = nearest_free(cloud, c, c.pose.apply(part.shape[s]), part.radius[s]);
+    const int found = nearest_free(cloud, table, c, c.pose.apply(part.shape[s]), part.radius[s], p);
     if (found < 0) continue;
     c.points[s] = found;
     c.positions[s] = cloud.points[found];
@@ -176,7 +183,7 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
         }
         if (known) continue;
         Candidate& c = out.add(n);
-        place_from_seed(part, cloud, seed, p, q, ri, c);
+        place_from_seed(part, cloud, table, seed, p, q, ri, c);
         bool duplicate = false;
         for (std::size_t i = 0; i + 1 < out.size() && !duplicate; ++i) {
           duplicate = same_assignment(out[i], c);
