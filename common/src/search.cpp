@@ -167,33 +167,42 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
                sc = static_cast<std::size_t>(seed.c);
     const auto fac = static_cast<float>(dac), ftac = static_cast<float>(tac);
     const auto fbc = static_cast<float>(dbc), ftbc = static_cast<float>(tbc);
-    auto try_oriented = [&](int p, int q) {
-      const float* rp = table.row(static_cast<std::size_t>(p));
-      const float* rq = table.row(static_cast<std::size_t>(q));
-      for (std::size_t r = 0; r < cloud.size; ++r) {
-        // Both sides in one test, in float like the table: this loop is the search's hot path.
-        if (!((std::abs(rp[r] - fac) <= ftac) & (std::abs(rq[r] - fbc) <= ftbc))) continue;
-        if (static_cast<int>(r) == p || static_cast<int>(r) == q) continue;
-        const int ri = static_cast<int>(r);
-        // Another seed of this part already found the placement holding this triangle.
-        bool known = false;
-        for (std::size_t i = 0; i < out.size() && !known; ++i) {
-          const auto& pts = out[i].points;
-          known = pts[sa] == p && pts[sb] == q && pts[sc] == ri;
+    // Triangle p-q-r placed on the seed a-b-c, vertex order as given.
+    auto try_triangle = [&](int p, int q, int r) {
+      if (r == p || r == q) return;
+      // Another seed of this part already found the placement holding this triangle.
+      for (std::size_t i = 0; i < out.size(); ++i) {
+        const auto& pts = out[i].points;
+        if (pts[sa] == p && pts[sb] == q && pts[sc] == r) return;
+      }
+      Candidate& c = out.add(n);
+      place_from_seed(part, cloud, table, seed, p, q, r, c);
+      for (std::size_t i = 0; i + 1 < out.size(); ++i) {
+        if (same_assignment(out[i], c)) {
+          out.pop();
+          return;
         }
-        if (known) continue;
-        Candidate& c = out.add(n);
-        place_from_seed(part, cloud, table, seed, p, q, ri, c);
-        bool duplicate = false;
-        for (std::size_t i = 0; i + 1 < out.size() && !duplicate; ++i) {
-          duplicate = same_assignment(out[i], c);
-        }
-        if (duplicate) out.pop();
       }
     };
     table.for_each_in_range(dab - tab, dab + tab, [&](const DistanceTable::Pair& pr) {
-      try_oriented(pr.i, pr.j);
-      try_oriented(pr.j, pr.i);
+      // Third vertices of both orientations of the pair in one branch-free pass over the two
+      // table rows (the search's hot loop), then the few hits one by one.
+      const float* ri = table.row(pr.i);
+      const float* rj = table.row(pr.j);
+      constexpr std::size_t kBlock = 128;
+      int forward[kBlock], backward[kBlock];
+      for (std::size_t start = 0; start < cloud.size; start += kBlock) {
+        const std::size_t stop = std::min(cloud.size, start + kBlock);
+        std::size_t nf = 0, nb = 0;
+        for (std::size_t r = start; r < stop; ++r) {
+          const float x = ri[r], y = rj[r];
+          forward[nf] = backward[nb] = static_cast<int>(r);
+          nf += (std::abs(x - fac) <= ftac) & (std::abs(y - fbc) <= ftbc);
+          nb += (std::abs(y - fac) <= ftac) & (std::abs(x - fbc) <= ftbc);
+        }
+        for (std::size_t h = 0; h < nf; ++h) try_triangle(pr.i, pr.j, forward[h]);
+        for (std::size_t h = 0; h < nb; ++h) try_triangle(pr.j, pr.i, backward[h]);
+      }
     });
   }
   out.sort_and_trim(options.max_candidates);
