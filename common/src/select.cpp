@@ -33,6 +33,8 @@ namespace {
 constexpr double kLinkAllowanceMm = 20.0;
 constexpr double kLinkScaleMm = 60.0;
 constexpr double kLinkPenaltyCap = 0.5;
+// Farther than this from every place calibration saw it, a link marker rules the pair out.
+constexpr double kLinkRejectMm = 150.0;
 
 /// How far the link marker at `at` falls from where calibration saw it in the frame of a part
 /// placed at `pose`.
@@ -45,6 +47,7 @@ double exemplar_penalty(const PartLink& link, const Pose& pose, const Vec3& at) 
     best = std::min(best, squared_distance(local, e));
     if (best <= kFree) return 0;
   }
+  if (best > kLinkRejectMm * kLinkRejectMm) return INFINITY;
   const double excess = std::max(0.0, std::sqrt(best) - kLinkAllowanceMm) / kLinkScaleMm;
   return kLinkPenaltyCap * std::min(1.0, excess * excess);
 }
