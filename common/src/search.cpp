@@ -141,14 +141,16 @@ void place_from_seed(const Part& part, const Cloud& cloud, const DistanceTable& 
 
 bool same_assignment(const Candidate& x, const Candidate& y) { return x.points == y.points; }
 
-// A fit is tight when every observed marker is within this share of its radius.
+// A fit is tight when all its observed markers but one are within this share of their radius
+// (one marker may sit on a deforming spot, such as a toe).
 constexpr double kTightMisfit = 0.5;
 
 bool tight(const Part& part, const Candidate& c) {
+  int loose = 0;
   for (std::size_t s = 0; s < part.size(); ++s) {
-    if (c.points[s] >= 0 && slot_misfit(part, c, s) > kTightMisfit) return false;
+    if (c.points[s] >= 0 && slot_misfit(part, c, s) > kTightMisfit) ++loose;
   }
-  return true;
+  return loose <= 1;
 }
 
 }  // namespace
@@ -163,7 +165,7 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
   const std::size_t seeds = std::min(options.max_seeds, part.seeds.size());
   for (std::size_t k = 0; k < seeds; ++k) {
     // Later seeds exist for when earlier ones are occluded or deformed; once some placement
-    // holds every marker of the part, each close to the template, they can only find it again.
+    // holds every marker of the part, close to the template, they can only find it again.
     // (A loose fit of every marker may be the part shifted onto its neighbours' points.)
     bool complete = false;
     for (std::size_t i = 0; i < out.size() && !complete; ++i) {
