@@ -589,9 +589,9 @@ void select(const Model& model, const Cloud& cloud, const std::vector<const Cand
       double score = c.score;
       if (hint) {
         for (std::size_t slot = 0; slot < part.size(); ++slot) {
-          const MarkerLabel& prev = previous->markers[uz(part.markers[slot])];
-          if (c.points[slot] >= 0 && labeled(prev) &&
-              distance(prev.position, c.positions[slot]) < part.radius[slot]) {
+          Vec3 expected;
+          if (c.points[slot] >= 0 && predict(*previous, part.markers[slot], expected) &&
+              distance(expected, c.positions[slot]) < part.radius[slot]) {
             score += options.hint_bonus;
           }
         }

@@ -10,7 +10,7 @@ namespace mocap {
 
 struct SelectOptions {
   std::size_t max_nodes = 200000;  ///< branch-and-bound budget; the best found so far is used
-  double hint_bonus = 0.05;        ///< per marker that keeps the point it had last frame
+  double hint_bonus = 0.3;  ///< per marker found where last frame predicts it (position + velocity)
   bool use_hint = true;
 };
 
