@@ -229,8 +229,12 @@ constexpr double kMaxStepMm = 250.0;
 constexpr double kUncheckedHint = 1.0;
 // Cost of a point found through its links alone, with no prediction from the previous frame.
 constexpr double kUnpredicted = 2.0;
-// A pair whose swapped assignment costs less than this more is ambiguous.
-constexpr double kAmbiguousCost = 0.25;
+// Mismatch of a labeling-element triangle (sum of its two link distances) that costs 1.
+constexpr double kElementScaleMm = 20.0;
+// Another reading of a pair's two points is ambiguous when its placement costs less than
+// kAmbiguousCost more and, labeling elements included, less than kElementAmbiguousCost more.
+constexpr double kAmbiguousCost = 0.5;
+constexpr double kElementAmbiguousCost = 1.0;
 
 /// Cost of giving marker `m` the position `at`: the mean normalised deviation from the middle of
 /// every link range to a labeled marker; kBroken if a range is broken, kUnchecked if no link
@@ -378,6 +382,24 @@ void place_partial(const Model& model, const Cloud& cloud, int part_index, const
       }
     }
   }
+  // Two points and a labeled link marker make a triangle of the labeling element: how close
+  // do the two link distances come, together, to one place calibration saw the link marker?
+  auto element_cost = [&](std::size_t a, std::size_t b, std::size_t i, std::size_t j) {
+    double total = 0;
+    for (const auto& link : part.links) {
+      const MarkerLabel& l = out.markers[uz(link.marker)];
+      if (!labeled(l) || link.exemplars.empty()) continue;
+      const double di = distance(cloud.points[i], l.position);
+      const double dj = distance(cloud.points[j], l.position);
+      double closest = INFINITY;
+      for (const auto& e : link.exemplars) {
+        closest = std::min(closest, std::abs(distance(part.shape[a], e) - di) +
+                                        std::abs(distance(part.shape[b], e) - dj));
+      }
+      total += std::min(1.0, closest / kElementScaleMm);
+    }
+    return total;
+  };
   // Best pair at its template distance, else the best single point.
   int best_slot[2] = {-1, -1}, best_point[2] = {-1, -1};
   double best = INFINITY;
@@ -394,7 +416,9 @@ void place_partial(const Model& model, const Cloud& cloud, int part_index, const
               part.tol(static_cast<int>(a), static_cast<int>(b))) {
             continue;
           }
-          best = ci + cj;
+          const double c = ci + cj + element_cost(a, b, i, j);
+          if (c >= best) continue;
+          best = c;
           best_slot[0] = static_cast<int>(a);
           best_slot[1] = static_cast<int>(b);
           best_point[0] = static_cast<int>(i);
@@ -417,6 +441,7 @@ void place_partial(const Model& model, const Cloud& cloud, int part_index, const
         if (!(alt < best + kAmbiguousCost)) continue;
         const int ai = static_cast<int>(a), bi = static_cast<int>(b);
         if (std::abs(dij - part.dist(ai, bi)) > part.tol(ai, bi)) continue;
+        if (!(alt + element_cost(a, b, i, j) < best + kElementAmbiguousCost)) continue;
         keep[0] = keep[0] && a == uz(best_slot[0]);
         keep[1] = keep[1] && b == uz(best_slot[1]);
       }
