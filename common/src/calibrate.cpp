@@ -213,6 +213,46 @@ std::vector<Vec3> spread_out(const std::vector<Vec3>& all, std::size_t count) {
   return out;
 }
 
+/// Up to `count` shapes of the part from the frames that show all of it, spread out by
+/// farthest-point sampling under the largest pairwise-distance difference.
+void fit_shape_exemplars(const Observations& obs, std::size_t count, Part& part) {
+  const std::size_t n = part.size(), pairs = n * (n - 1) / 2;
+  std::vector<std::vector<float>> all;
+  for (std::size_t f = 0; f < obs.frames(); ++f) {
+    std::vector<float> shape(pairs);
+    bool whole = true;
+    for (std::size_t i = 0; i < n && whole; ++i) {
+      for (std::size_t j = i + 1; j < n && whole; ++j) {
+        const Vec3 &a = obs.at(f, part.markers[i]), &b = obs.at(f, part.markers[j]);
+        whole = is_finite(a) && is_finite(b);
+        if (whole) shape[part.pair_index(i, j)] = static_cast<float>(distance(a, b));
+      }
+    }
+    if (whole) all.push_back(std::move(shape));
+  }
+  part.shape_exemplars.clear();
+  if (all.empty() || count == 0) return;
+  auto gap = [](const std::vector<float>& a, const std::vector<float>& b) {
+    float worst = 0;
+    for (std::size_t k = 0; k < a.size(); ++k) worst = std::max(worst, std::abs(a[k] - b[k]));
+    return worst;
+  };
+  std::vector<float> nearest(all.size(), INFINITY);
+  std::size_t next = 0;
+  while (part.shape_exemplars.size() < count) {
+    part.shape_exemplars.push_back(all[next]);
+    float farthest = 0;
+    for (std::size_t k = 0; k < all.size(); ++k) {
+      nearest[k] = std::min(nearest[k], gap(all[k], part.shape_exemplars.back()));
+      if (nearest[k] > farthest) {
+        farthest = nearest[k];
+        next = k;
+      }
+    }
+    if (farthest <= 1.0f) break;  // every frame is within 1 mm of a kept shape
+  }
+}
+
 void fit_links(const Observations& obs, Model& model) {
   const auto& cs = model.settings;
   std::map<std::pair<int, int>, LinkRange> ranges;
@@ -287,6 +327,7 @@ Model calibrate(const PartsSpec& spec, const std::vector<CalibrationInput>& inpu
       fit_loose_template(obs, part);
     }
     fit_tolerances(obs, settings, part);
+    if (part.rigid()) fit_shape_exemplars(obs, settings.shape_exemplars, part);
   }
   fit_links(obs, model);
   model.index();

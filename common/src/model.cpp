@@ -108,6 +108,16 @@ namespace {
 
 double round_to(double v, double step) { return std::round(v / step) * step; }
 
+nlohmann::json shapes_json(const std::vector<std::vector<float>>& shapes) {
+  nlohmann::json out = nlohmann::json::array();
+  for (const auto& s : shapes) {
+    nlohmann::json row = nlohmann::json::array();
+    for (float d : s) row.push_back(round_to(d, 0.1));
+    out.push_back(row);
+  }
+  return out;
+}
+
 nlohmann::json matrix_json(const std::vector<double>& m, std::size_t n) {
   nlohmann::json rows = nlohmann::json::array();
   for (std::size_t i = 0; i < n; ++i) {
@@ -145,6 +155,7 @@ nlohmann::json to_json(const Model& model) {
                      {"distances", matrix_json(p.distance, p.size())},
                      {"tolerances", matrix_json(p.tolerance, p.size())},
                      {"radius", radius},
+                     {"shape_exemplars", shapes_json(p.shape_exemplars)},
                      {"links", links}});
   }
   nlohmann::json ranges = nlohmann::json::array();
@@ -166,6 +177,7 @@ nlohmann::json to_json(const Model& model) {
                           {"radius_floor_mm", s.radius_floor_mm},
                           {"link_margin_mm", s.link_margin_mm},
                           {"link_margin_rel", s.link_margin_rel},
+                          {"shape_exemplars", s.shape_exemplars},
                           {"link_exemplars", s.link_exemplars}}},
                         {"parts", parts},
                         {"link_ranges", ranges}};
@@ -186,6 +198,7 @@ class Reader {
     return *it;
   }
   std::string path(const char* key) const { return where_ + "." + key; }
+  bool has(const char* key) const { return j_.contains(key); }
 
   double number(const nlohmann::json& v, const std::string& at) const {
     if (!v.is_number()) throw ConfigError(at + ": expected a number, found " + v.dump());
@@ -254,6 +267,9 @@ Model model_from_json(const nlohmann::json& doc, const std::string& source) {
     cs.link_margin_mm = s.number("link_margin_mm");
     cs.link_margin_rel = s.number("link_margin_rel");
     cs.link_exemplars = static_cast<std::size_t>(s.number("link_exemplars"));
+    if (s.has("shape_exemplars")) {
+      cs.shape_exemplars = static_cast<std::size_t>(s.number("shape_exemplars"));
+    }
   }
   // The parts section must agree with the marker list; reuse the parts file's checks.
   PartsSpec spec;
@@ -285,6 +301,19 @@ Model model_from_json(const nlohmann::json& doc, const std::string& source) {
     for (std::size_t s = 0; s < n; ++s) {
       part.radius.push_back(pr.number(radius[s], pr.path("radius")));
       if (part.radius.back() <= 0) throw ConfigError(pr.path("radius") + ": must be positive");
+    }
+    if (parts[i].contains("shape_exemplars")) {
+      const std::size_t pairs = n * (n - 1) / 2;
+      const auto& shapes = pr.array("shape_exemplars");
+      for (std::size_t k = 0; k < shapes.size(); ++k) {
+        const std::string sat = pr.path("shape_exemplars") + "[" + std::to_string(k) + "]";
+        if (!shapes[k].is_array() || shapes[k].size() != pairs) {
+          throw ConfigError(sat + ": expected " + std::to_string(pairs) + " distances");
+        }
+        std::vector<float> distances;
+        for (const auto& d : shapes[k]) distances.push_back(static_cast<float>(pr.number(d, sat)));
+        part.shape_exemplars.push_back(std::move(distances));
+      }
     }
     const auto& links = pr.array("links");
     for (std::size_t k = 0; k < links.size(); ++k) {

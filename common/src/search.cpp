@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 
 namespace mocap {
 
@@ -51,6 +52,40 @@ double candidate_score(const Part& part, const Candidate& c) {
 }
 
 namespace {
+
+// A shape within this of a calibrated one (largest pairwise-distance difference, over the
+// observed markers) costs nothing; the penalty then grows to its cap kShapeScaleMm beyond.
+constexpr double kShapeFreeMm = 3.0;
+constexpr double kShapeScaleMm = 6.0;
+constexpr double kShapePenaltyCap = 1.0;
+
+/// How unlike every shape seen in calibration the candidate's observed markers are.
+double shape_penalty(const Part& part, const Candidate& c) {
+  if (part.shape_exemplars.empty()) return 0;
+  // The observed pairs' distances, once; then the nearest exemplar over those pairs.
+  float observed[kMaxPartMarkers * (kMaxPartMarkers - 1) / 2];
+  std::uint16_t index[kMaxPartMarkers * (kMaxPartMarkers - 1) / 2];
+  std::size_t pairs = 0;
+  for (std::size_t i = 0; i < part.size(); ++i) {
+    if (c.points[i] < 0) continue;
+    for (std::size_t j = i + 1; j < part.size(); ++j) {
+      if (c.points[j] < 0) continue;
+      observed[pairs] = static_cast<float>(distance(c.positions[i], c.positions[j]));
+      index[pairs++] = static_cast<std::uint16_t>(part.pair_index(i, j));
+    }
+  }
+  float best = INFINITY;
+  for (const auto& shape : part.shape_exemplars) {
+    float worst = 0;
+    for (std::size_t k = 0; k < pairs; ++k) {
+      worst = std::max(worst, std::abs(observed[k] - shape[index[k]]));
+    }
+    best = std::min(best, worst);
+    if (best <= kShapeFreeMm) return 0;
+  }
+  const double excess = (best - kShapeFreeMm) / kShapeScaleMm;
+  return kShapePenaltyCap * std::min(1.0, excess * excess);
+}
 
 bool uses(const Candidate& c, int point) {
   return std::find(c.points.begin(), c.points.end(), point) != c.points.end();
@@ -136,7 +171,7 @@ void place_from_seed(const Part& part, const Cloud& cloud, const DistanceTable& 
       c.positions[s] = c.pose.apply(part.shape[s]);
     }
   }
-  c.score = candidate_score(part, c);
+  c.score = candidate_score(part, c) - shape_penalty(part, c);
 }
 
 bool same_assignment(const Candidate& x, const Candidate& y) { return x.points == y.points; }

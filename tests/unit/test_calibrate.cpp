@@ -25,6 +25,13 @@ TEST_CASE("calibration recovers the rigid shape and link ranges") {
   for (const auto& p : upper.shape) c += p;
   CHECK(norm(c) < 1e-6);
   CHECK(upper.links[0].exemplars.size() <= m.settings.link_exemplars);
+  // A rigid part keeps shapes of its own; being rigid, one is enough.
+  REQUIRE(upper.shape_exemplars.size() == 1);
+  CHECK(upper.shape_exemplars[0].size() == 6);
+  CHECK(upper.shape_exemplars[0][upper.pair_index(1, 0)] ==
+        doctest::Approx(upper.dist(0, 1)).epsilon(1e-5));
+  // Loose groups have no shape of their own.
+  CHECK(m.parts[2].shape_exemplars.empty());
 }
 
 TEST_CASE("missing samples are left out and unknown labels reported") {
@@ -58,6 +65,8 @@ TEST_CASE("models survive a JSON round trip and bad keys are named") {
   CHECK(back.markers == m.markers);
   CHECK(back.parts[1].dist(0, 2) == doctest::Approx(m.parts[1].dist(0, 2)).epsilon(1e-4));
   CHECK(back.link_ranges.size() == m.link_ranges.size());
+  CHECK(back.parts[0].shape_exemplars.size() == m.parts[0].shape_exemplars.size());
+  CHECK(back.parts[0].links[0].exemplars.size() == m.parts[0].links[0].exemplars.size());
   auto broken = doc;
   broken["parts"][0].erase("template");
   CHECK_THROWS_WITH_AS(model_from_json(broken, "m.json"),

@@ -2,6 +2,7 @@
 
 #include <cstdint>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <nlohmann/json_fwd.hpp>
@@ -37,6 +38,16 @@ struct Part {
   std::vector<double> radius;       ///< per slot: how far an observed point may be from prediction
   std::vector<SeedTriangle> seeds;  ///< well-shaped triangles, best first (rigid parts only)
   std::vector<PartLink> links;
+  /// Shapes seen in calibration (a spread-out subset of the frames that show the whole part),
+  /// each as its pairwise distances in pair_index() order: a part that is not quite rigid (a
+  /// forearm that pronates, a foot whose toes bend) is compared with the nearest of them.
+  std::vector<std::vector<float>> shape_exemplars;
+
+  /// Index of the pair (i, j), i != j, in a shape exemplar.
+  std::size_t pair_index(std::size_t i, std::size_t j) const {
+    if (i > j) std::swap(i, j);
+    return i * (2 * size() - i - 1) / 2 + (j - i - 1);
+  }
 
   std::size_t size() const { return markers.size(); }
   bool rigid() const { return markers.size() >= 3; }
@@ -62,6 +73,7 @@ struct CalibrationSettings {
   double radius_floor_mm = 12.0;      ///< smallest lookup radius of a predicted marker
   double link_margin_mm = 25.0;       ///< added on each side of an observed link range
   double link_margin_rel = 0.15;      ///< plus this fraction of the link distance
+  std::size_t shape_exemplars = 32;   ///< shapes kept per part
   std::size_t link_exemplars = 48;    ///< link positions kept per link
 };
 
