@@ -174,10 +174,14 @@ Pose fit_triangle(const Vec3* from, const Vec3* to) {
   Pose pose;
   pose.rotation = frames;
   if (len > 0) {
-    const double half = 0.5 * std::atan2(s, c);
-    const Quat q{std::cos(half), axis.x * std::sin(half), axis.y * std::sin(half),
-                 axis.z * std::sin(half)};
-    pose.rotation = to_matrix(q) * frames;
+    // Rodrigues' formula with the angle's sine and cosine straight from the sums: no trig.
+    const double sn = s / len, cs = c / len, k = 1 - cs;
+    const double x = axis.x, y = axis.y, z = axis.z;
+    Mat3 turn;
+    turn.m = {cs + k * x * x,     k * x * y - sn * z, k * x * z + sn * y,
+              k * x * y + sn * z, cs + k * y * y,     k * y * z - sn * x,
+              k * x * z - sn * y, k * y * z + sn * x, cs + k * z * z};
+    pose.rotation = turn * frames;
   }
   pose.translation = ct - pose.rotation * cf;
   return pose;
