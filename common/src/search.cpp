@@ -101,12 +101,22 @@ int nearest_free(const Cloud& cloud, const DistanceTable& table, const Candidate
   const float* row = table.row(static_cast<std::size_t>(anchor));
   const auto reach = static_cast<float>(distance(at, cloud.points[anchor]));
   const auto slack = static_cast<float>(radius) + 1e-3f;  // float rounding of the table
-  for (std::size_t i = 0; i < cloud.size; ++i) {
-    if (!(std::abs(row[i] - reach) <= slack)) continue;
-    const double d2 = squared_distance(cloud.points[i], at);
-    if (d2 < best_d2 && !uses(c, static_cast<int>(i))) {
-      best_d2 = d2;
-      best = static_cast<int>(i);
+  // Branch-free pass over the row collecting the few points that may be near, then exact.
+  constexpr std::size_t kBlock = 128;
+  int near[kBlock];
+  for (std::size_t start = 0; start < cloud.size; start += kBlock) {
+    const std::size_t stop = std::min(cloud.size, start + kBlock);
+    std::size_t count = 0;
+    for (std::size_t i = start; i < stop; ++i) {
+      near[count] = static_cast<int>(i);
+      count += std::abs(row[i] - reach) <= slack;
+    }
+    for (std::size_t k = 0; k < count; ++k) {
+      const double d2 = squared_distance(cloud.points[near[k]], at);
+      if (d2 < best_d2 && !uses(c, near[k])) {
+        best_d2 = d2;
+        best = near[k];
+      }
     }
   }
   return best;
