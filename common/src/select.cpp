@@ -350,17 +350,20 @@ Mat3 rotation_between(const Vec3& from, const Vec3& to) {
   return to_matrix(Quat{std::cos(h), u.x * std::sin(h), u.y * std::sin(h), u.z * std::sin(h)});
 }
 
-/// A rigid part seen on fewer than 3 markers. Its markers are looked for near their predicted
-/// places (last frame's position plus last velocity), or, without a prediction, anywhere inside
-/// their link ranges; two of them at their template distance if possible, else one near its
-/// prediction. With last frame's pose, turned and moved onto the points found, the part is placed
-/// and its other markers estimated; without it the points found are labeled and the part stays
-/// unplaced (two points do not fix a pose).
-void place_partial(const Model& model, const Cloud& cloud, int part_index, const Labeling* previous,
-                   SelectScratch& s, Labeling& out) {
-  const Part& part = model.parts[uz(part_index)];
+/// Up to two points of a partly seen rigid part, with the slots they take (-1 where none).
+struct PartialPick {
+  int slot[2] = {-1, -1};
+  int point[2] = {-1, -1};
+  double cost = INFINITY;
+  int count() const { return slot[0] < 0 ? 0 : (slot[1] < 0 ? 1 : 2); }
+};
+
+/// Per slot and point, what labeling that point as that marker costs: near its prediction
+/// (last frame's position plus last velocity), or, without one, through its link ranges.
+void partial_costs(const Model& model, const Cloud& cloud, const Part& part,
+                   const Labeling* previous, const Labeling& out, const SelectScratch& s,
+                   std::vector<double>& cost) {
   const std::size_t n = part.size();
-  auto& cost = s.loose_cost;
   cost.assign(n * cloud.size, INFINITY);
   for (std::size_t slot = 0; slot < n; ++slot) {
     Vec3 predicted;
@@ -382,27 +385,38 @@ void place_partial(const Model& model, const Cloud& cloud, int part_index, const
       }
     }
   }
-  // Two points and a labeled link marker make a triangle of the labeling element: how close
-  // do the two link distances come, together, to one place calibration saw the link marker?
-  auto element_cost = [&](std::size_t a, std::size_t b, std::size_t i, std::size_t j) {
-    double total = 0;
-    for (const auto& link : part.links) {
-      const MarkerLabel& l = out.markers[uz(link.marker)];
-      if (!labeled(l) || link.exemplars.empty()) continue;
-      const double di = distance(cloud.points[i], l.position);
-      const double dj = distance(cloud.points[j], l.position);
-      double closest = INFINITY;
-      for (const auto& e : link.exemplars) {
-        closest = std::min(closest, std::abs(distance(part.shape[a], e) - di) +
-                                        std::abs(distance(part.shape[b], e) - dj));
-      }
-      total += std::min(1.0, closest / kElementScaleMm);
+}
+
+/// Two points and a labeled link marker make a triangle of the labeling element: how close do
+/// the two link distances come, together, to one place calibration saw the link marker?
+double element_cost(const Part& part, const Cloud& cloud, const Labeling& out, std::size_t a,
+                    std::size_t b, std::size_t i, std::size_t j) {
+  double total = 0;
+  for (const auto& link : part.links) {
+    const MarkerLabel& l = out.markers[uz(link.marker)];
+    if (!labeled(l) || link.exemplars.empty()) continue;
+    const double di = distance(cloud.points[i], l.position);
+    const double dj = distance(cloud.points[j], l.position);
+    double closest = INFINITY;
+    for (const auto& e : link.exemplars) {
+      closest = std::min(closest, std::abs(distance(part.shape[a], e) - di) +
+                                      std::abs(distance(part.shape[b], e) - dj));
     }
-    return total;
-  };
-  // Best pair at its template distance, else the best single point.
-  int best_slot[2] = {-1, -1}, best_point[2] = {-1, -1};
-  double best = INFINITY;
+    total += std::min(1.0, closest / kElementScaleMm);
+  }
+  return total;
+}
+
+bool at_template_distance(const Part& part, std::size_t a, std::size_t b, double d) {
+  const int ai = static_cast<int>(a), bi = static_cast<int>(b);
+  return std::abs(d - part.dist(ai, bi)) <= part.tol(ai, bi);
+}
+
+/// The cheapest pair of points at its template distance.
+PartialPick best_pair(const Part& part, const Cloud& cloud, const Labeling& out,
+                      const std::vector<double>& cost) {
+  PartialPick pick;
+  const std::size_t n = part.size();
   for (std::size_t a = 0; a < n; ++a) {
     for (std::size_t b = a + 1; b < n; ++b) {
       for (std::size_t i = 0; i < cloud.size; ++i) {
@@ -410,92 +424,123 @@ void place_partial(const Model& model, const Cloud& cloud, int part_index, const
         if (!std::isfinite(ci)) continue;
         for (std::size_t j = 0; j < cloud.size; ++j) {
           const double cj = cost[b * cloud.size + j];
-          if (j == i || !std::isfinite(cj) || ci + cj >= best) continue;
-          const double d = distance(cloud.points[i], cloud.points[j]);
-          if (std::abs(d - part.dist(static_cast<int>(a), static_cast<int>(b))) >
-              part.tol(static_cast<int>(a), static_cast<int>(b))) {
+          if (j == i || !std::isfinite(cj) || ci + cj >= pick.cost) continue;
+          if (!at_template_distance(part, a, b, distance(cloud.points[i], cloud.points[j]))) {
             continue;
           }
-          const double c = ci + cj + element_cost(a, b, i, j);
-          if (c >= best) continue;
-          best = c;
-          best_slot[0] = static_cast<int>(a);
-          best_slot[1] = static_cast<int>(b);
-          best_point[0] = static_cast<int>(i);
-          best_point[1] = static_cast<int>(j);
+          const double c = ci + cj + element_cost(part, cloud, out, a, b, i, j);
+          if (c >= pick.cost) continue;
+          pick.cost = c;
+          pick.slot[0] = static_cast<int>(a);
+          pick.slot[1] = static_cast<int>(b);
+          pick.point[0] = static_cast<int>(i);
+          pick.point[1] = static_cast<int>(j);
         }
       }
     }
   }
-  if (best_slot[1] >= 0) {
-    // The same two points given to two other markers of the part (or swapped) at their template
-    // distance: if that fits about as well, the evidence cannot tell which markers these are.
-    // Only a point that keeps its marker in every such reading is labeled.
-    const auto i = uz(best_point[0]), j = uz(best_point[1]);
-    const double dij = distance(cloud.points[i], cloud.points[j]);
-    bool keep[2] = {true, true};
-    for (std::size_t a = 0; a < n; ++a) {
-      for (std::size_t b = 0; b < n; ++b) {
-        if (a == b || (a == uz(best_slot[0]) && b == uz(best_slot[1]))) continue;
-        const double alt = cost[a * cloud.size + i] + cost[b * cloud.size + j];
-        if (!(alt < best + kAmbiguousCost)) continue;
-        const int ai = static_cast<int>(a), bi = static_cast<int>(b);
-        if (std::abs(dij - part.dist(ai, bi)) > part.tol(ai, bi)) continue;
-        if (!(alt + element_cost(a, b, i, j) < best + kElementAmbiguousCost)) continue;
-        keep[0] = keep[0] && a == uz(best_slot[0]);
-        keep[1] = keep[1] && b == uz(best_slot[1]);
+  return pick;
+}
+
+/// The same two points given to two other markers of the part (or swapped) at their template
+/// distance: if that fits about as well, the evidence cannot tell which markers these are.
+/// Keeps only a point that has its marker in every such reading (possibly none).
+void drop_ambiguous(const Part& part, const Cloud& cloud, const Labeling& out,
+                    const std::vector<double>& cost, PartialPick& pick) {
+  const auto i = uz(pick.point[0]), j = uz(pick.point[1]);
+  const double dij = distance(cloud.points[i], cloud.points[j]);
+  bool keep[2] = {true, true};
+  for (std::size_t a = 0; a < part.size(); ++a) {
+    for (std::size_t b = 0; b < part.size(); ++b) {
+      if (a == b || (a == uz(pick.slot[0]) && b == uz(pick.slot[1]))) continue;
+      const double alt = cost[a * cloud.size + i] + cost[b * cloud.size + j];
+      if (!(alt < pick.cost + kAmbiguousCost) || !at_template_distance(part, a, b, dij)) continue;
+      if (!(alt + element_cost(part, cloud, out, a, b, i, j) < pick.cost + kElementAmbiguousCost)) {
+        continue;
       }
-    }
-    if (!keep[0] && !keep[1]) return;
-    if (!keep[0]) {
-      best_slot[0] = best_slot[1];
-      best_point[0] = best_point[1];
-    }
-    if (!keep[0] || !keep[1]) best_slot[1] = best_point[1] = -1;
-  }
-  if (best_slot[0] < 0) {
-    for (std::size_t a = 0; a < n; ++a) {
-      for (std::size_t i = 0; i < cloud.size; ++i) {
-        if (cost[a * cloud.size + i] < std::min(best, kUncheckedHint)) {
-          best = cost[a * cloud.size + i];
-          best_slot[0] = static_cast<int>(a);
-          best_point[0] = static_cast<int>(i);
-        }
-      }
+      keep[0] = keep[0] && a == uz(pick.slot[0]);
+      keep[1] = keep[1] && b == uz(pick.slot[1]);
     }
   }
-  if (best_slot[0] < 0) return;
-  const int found = best_slot[1] >= 0 ? 2 : 1;
-  for (int k = 0; k < found; ++k) {
-    MarkerLabel& m = out.markers[uz(part.markers[uz(best_slot[k])])];
-    m.position = cloud.points[uz(best_point[k])];
+  if (!keep[0] && !keep[1]) {
+    pick = PartialPick{};
+    pick.cost = -INFINITY;  // decided: nothing, not even a single point
+    return;
+  }
+  if (!keep[0]) {
+    pick.slot[0] = pick.slot[1];
+    pick.point[0] = pick.point[1];
+  }
+  if (!keep[0] || !keep[1]) pick.slot[1] = pick.point[1] = -1;
+}
+
+/// The single point nearest its prediction, when there is no pair.
+PartialPick best_single(const Part& part, const Cloud& cloud, const std::vector<double>& cost) {
+  PartialPick pick;
+  double best = kUncheckedHint;  // a single point must be predicted and link-checked
+  for (std::size_t a = 0; a < part.size(); ++a) {
+    for (std::size_t i = 0; i < cloud.size; ++i) {
+      if (cost[a * cloud.size + i] < best) {
+        best = cost[a * cloud.size + i];
+        pick.slot[0] = static_cast<int>(a);
+        pick.point[0] = static_cast<int>(i);
+      }
+    }
+  }
+  pick.cost = best;
+  return pick;
+}
+
+/// Last frame's pose, turned and moved onto the points picked.
+Pose pose_from_previous(const Part& part, const Cloud& cloud, const Pose& before,
+                        const PartialPick& pick) {
+  Pose pose = before;
+  const auto s0 = uz(pick.slot[0]);
+  const Vec3 p0 = cloud.points[uz(pick.point[0])];
+  if (pick.count() == 2) {
+    const auto s1 = uz(pick.slot[1]);
+    const Vec3 p1 = cloud.points[uz(pick.point[1])];
+    const Mat3 turn =
+        rotation_between(before.apply(part.shape[s1]) - before.apply(part.shape[s0]), p1 - p0);
+    pose.rotation = turn * before.rotation;
+    pose.translation = (p0 + p1) * 0.5 - pose.rotation * ((part.shape[s0] + part.shape[s1]) * 0.5);
+  } else {
+    pose.translation += p0 - pose.apply(part.shape[s0]);
+  }
+  return pose;
+}
+
+/// A rigid part seen on fewer than 3 markers. Its markers are looked for near their predicted
+/// places, or, without a prediction, anywhere inside their link ranges; two of them at their
+/// template distance if possible, else one near its prediction. With last frame's pose, turned
+/// and moved onto the points found, the part is placed and its other markers looked up or
+/// estimated; without it the points found are labeled and the part stays unplaced (two points
+/// do not fix a pose).
+void place_partial(const Model& model, const Cloud& cloud, int part_index, const Labeling* previous,
+                   SelectScratch& s, Labeling& out) {
+  const Part& part = model.parts[uz(part_index)];
+  auto& cost = s.loose_cost;
+  partial_costs(model, cloud, part, previous, out, s, cost);
+  PartialPick pick = best_pair(part, cloud, out, cost);
+  if (pick.count() == 2) drop_ambiguous(part, cloud, out, cost, pick);
+  if (pick.count() == 0 && pick.cost != -INFINITY) pick = best_single(part, cloud, cost);
+  if (pick.count() == 0) return;
+  for (int k = 0; k < pick.count(); ++k) {
+    MarkerLabel& m = out.markers[uz(part.markers[uz(pick.slot[k])])];
+    m.position = cloud.points[uz(pick.point[k])];
     m.status = MarkerStatus::observed;
-    m.point = best_point[k];
-    s.owner[uz(best_point[k])] = part_index;
+    m.point = pick.point[k];
+    s.owner[uz(pick.point[k])] = part_index;
   }
   const PartPlacement* before = previous ? &previous->parts[uz(part_index)] : nullptr;
   if (!before || !before->found) return;
   PartPlacement& placement = out.parts[uz(part_index)];
   placement.found = true;
   placement.from_hint = true;
-  placement.observed = found;
-  placement.pose = before->pose;
-  const Vec3 p0 = cloud.points[uz(best_point[0])];
-  if (found == 2) {
-    const Vec3 p1 = cloud.points[uz(best_point[1])];
-    const Vec3 was0 = before->pose.apply(part.shape[uz(best_slot[0])]);
-    const Vec3 was1 = before->pose.apply(part.shape[uz(best_slot[1])]);
-    const Mat3 turn = rotation_between(was1 - was0, p1 - p0);
-    placement.pose.rotation = turn * before->pose.rotation;
-    const Vec3 mid_now = (p0 + p1) * 0.5;
-    placement.pose.translation =
-        mid_now - placement.pose.rotation *
-                      ((part.shape[uz(best_slot[0])] + part.shape[uz(best_slot[1])]) * 0.5);
-  } else {
-    placement.pose.translation += p0 - placement.pose.apply(part.shape[uz(best_slot[0])]);
-  }
+  placement.observed = pick.count();
+  placement.pose = pose_from_previous(part, cloud, before->pose, pick);
   // The rest: an unused point where the new pose puts the marker, else an estimate.
-  for (std::size_t slot = 0; slot < n; ++slot) {
+  for (std::size_t slot = 0; slot < part.size(); ++slot) {
     MarkerLabel& m = out.markers[uz(part.markers[slot])];
     if (labeled(m)) continue;
     const Vec3 at = placement.pose.apply(part.shape[slot]);
