@@ -72,9 +72,14 @@ class Chooser {
       if (sets[p] && !sets[p]->empty() && model.parts[p].rigid())
         s_.order.push_back(static_cast<int>(p));
     }
-    // Fewest candidates first: small branching near the root prunes most.
-    std::stable_sort(s_.order.begin(), s_.order.end(),
-                     [&](int a, int b) { return sets[uz(a)]->size() < sets[uz(b)]->size(); });
+    // Parts with more markers first: they carry more geometric evidence, and in the search a
+    // point two parts want counts for the one chosen first. Then fewest candidates, whose small
+    // branching near the root prunes most.
+    std::stable_sort(s_.order.begin(), s_.order.end(), [&](int a, int b) {
+      const std::size_t na = model.parts[uz(a)].size(), nb = model.parts[uz(b)].size();
+      if (na != nb) return na > nb;
+      return sets[uz(a)]->size() < sets[uz(b)]->size();
+    });
     s_.bound.assign(s_.order.size() + 1, 0);
     for (std::size_t k = s_.order.size(); k-- > 0;) {
       const auto& sc = scores_[uz(s_.order[k])];
