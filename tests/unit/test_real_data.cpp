@@ -34,6 +34,18 @@ TEST_CASE("Hamner running, calibrated on static + first 2 s") {
   CHECK(r.frames == 480);
   CHECK(r.accuracy() >= 0.995);
   CHECK(r.wrong_rate() <= 0.001);
+
+  SUBCASE("occluded in gaps, with ghosts and noise") {
+    options.perturbation.occlude = 0.1;
+    options.perturbation.gap_frames = 10;
+    options.perturbation.ghosts = 2;
+    options.perturbation.noise_mm = 1;
+    options.perturbation.seed = 7;
+    const EvalResult p = evaluate(model, read_trial(data("hamner_running.trc")), options);
+    MESSAGE("perturbed accuracy " << p.accuracy() << " wrong_rate " << p.wrong_rate());
+    CHECK(p.accuracy() >= 0.98);
+    CHECK(p.wrong_rate() <= 0.005);
+  }
 }
 
 TEST_CASE("Qualisys full body, calibrated on its first 100 frames") {
