@@ -22,7 +22,8 @@ struct Candidate {
   Pose pose;                    ///< template frame to capture frame
   int observed = 0;             ///< slots with a point
   double residual_mm = 0;       ///< RMS distance of observed points from the fitted template
-  double score = 0;             ///< higher is better: about one per observed marker, less misfit
+  double score =
+      0;  ///< higher is better: about one per observed marker, less misfit and shape penalty
 };
 
 /// The candidates of one part for one frame, best first. Keeps its storage between frames.
@@ -54,7 +55,8 @@ struct SearchOptions {
 /// Polyhedron search of one rigid part: point triples congruent to a seed triangle (three sides
 /// within tolerance, vertex order known), the other vertices predicted in the triangle's frame and
 /// matched to the nearest unused observed point within the marker's radius, a rigid fit of the
-/// template to all found points, unseen vertices estimated from it. Duplicate placements are
+/// template to all found points, unseen vertices estimated from it; a candidate whose observed
+/// shape is unlike every shape exemplar of calibration scores lower. Duplicate placements are
 /// merged. Loose groups (1-2 markers) yield no candidates: they are placed through their links.
 void search_part(const Model& model, int part, const Cloud& cloud, const DistanceTable& table,
                  CandidateSet& out, const SearchOptions& options = {});
