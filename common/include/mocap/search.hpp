@@ -22,8 +22,8 @@ struct Candidate {
   Pose pose;                    ///< template frame to capture frame
   int observed = 0;             ///< slots with a point
   double residual_mm = 0;       ///< RMS distance of observed points from the fitted template
-  double score =
-      0;  ///< higher is better: about one per observed marker, less misfit and shape penalty
+  /// Higher is better: about one per observed marker, less misfit and shape penalty.
+  double score = 0;
 };
 
 /// The candidates of one part for one frame, best first. Keeps its storage between frames.
