@@ -15,6 +15,11 @@ option(MOCAP_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitize
 include(GNUInstallDirs)
 
 find_package(nlohmann_json 3 REQUIRED)
+find_package(FlatBuffers REQUIRED)
+find_package(cppzmq REQUIRED)
+
+# Every executable lands in build/bin, so that `mocap run` finds the services next to itself.
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)
 
 # Warnings and sanitizers are per target, never global flag edits.
 add_library(mocap_warnings INTERFACE)
@@ -25,6 +30,7 @@ if(MOCAP_SANITIZE)
   target_link_options(mocap_warnings INTERFACE -fsanitize=address,undefined)
 endif()
 
+add_subdirectory(schema)
 add_subdirectory(common)
 add_subdirectory(services)
 

@@ -16,11 +16,12 @@ add_library(mocap_common
   src/eval.cpp
   src/jsonl.cpp
   src/args.cpp
+  src/wire.cpp
 )
 add_library(mocap::common ALIAS mocap_common)
 target_include_directories(mocap_common PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
-target_link_libraries(mocap_common PUBLIC nlohmann_json::nlohmann_json PRIVATE mocap_warnings)
-target_link_libraries(mocap_common INTERFACE mocap_warnings)
+target_link_libraries(mocap_common PUBLIC nlohmann_json::nlohmann_json mocap_schema
+                                   PRIVATE mocap_warnings)
 set_target_properties(mocap_common PROPERTIES POSITION_INDEPENDENT_CODE ON)

@@ -6,7 +6,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/deps.sh
 bash scripts/build.sh
-mocap=build/services/mocap/mocap
+mocap=build/bin/mocap
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 echo

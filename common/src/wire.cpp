@@ -1,0 +1,401 @@
+#include "mocap/wire.hpp"
+
+#include <cmath>
+#include <nlohmann/json.hpp>
+
+namespace mocap::wire {
+
+namespace {
+
+fb::Vec3 to_fb(const Vec3& v) { return fb::Vec3(v.x, v.y, v.z); }
+Vec3 from_fb(const fb::Vec3& v) { return {v.x(), v.y(), v.z()}; }
+
+bool finite(const fb::Vec3& v) {
+  return std::isfinite(v.x()) && std::isfinite(v.y()) && std::isfinite(v.z());
+}
+
+template <typename T>
+std::size_t length(const flatbuffers::Vector<T>* v) {
+  return v ? v->size() : 0;
+}
+
+template <typename T>
+void assign(std::vector<T>& out, const flatbuffers::Vector<T>* in) {
+  if (in) {
+    out.assign(in->begin(), in->end());
+  } else {
+    out.clear();
+  }
+}
+
+flatbuffers::uoffset_t at(std::size_t i) { return static_cast<flatbuffers::uoffset_t>(i); }
+
+Rejection bad(std::string& detail, std::string what) {
+  detail = std::move(what);
+  return Rejection::bad_content;
+}
+
+}  // namespace
+
+std::uint64_t model_id(const Model& model) {
+  const std::string text = to_json(model).dump();
+  std::uint64_t h = 14695981039346656037ull;
+  for (unsigned char c : text) {
+    h ^= c;
+    h *= 1099511628211ull;
+  }
+  return h;
+}
+
+const char* to_string(Rejection r) {
+  switch (r) {
+    case Rejection::none:
+      return "none";
+    case Rejection::invalid:
+      return "invalid";
+    case Rejection::wrong_version:
+      return "wrong_version";
+    case Rejection::wrong_type:
+      return "wrong_type";
+    case Rejection::bad_content:
+      return "bad_content";
+  }
+  return "?";
+}
+
+Encoder::Bytes Encoder::finish(fb::Body type, flatbuffers::Offset<void> body) {
+  fb::EnvelopeBuilder env(fbb_);
+  env.add_version(kSchemaVersion);
+  env.add_sender(sender_);
+  env.add_sequence(sequence_++);
+  env.add_body_type(type);
+  env.add_body(body);
+  fb::FinishEnvelopeBuffer(fbb_, env.Finish());
+  return {fbb_.GetBufferPointer(), fbb_.GetSize()};
+}
+
+Encoder::Bytes Encoder::cloud(const CloudMessage& c) {
+  fbb_.Clear();
+  fb::Vec3* pts = nullptr;
+  const auto points = fbb_.CreateUninitializedVectorOfStructs(c.points.size(), &pts);
+  for (std::size_t i = 0; i < c.points.size(); ++i) pts[i] = to_fb(c.points[i]);
+  flatbuffers::Offset<flatbuffers::Vector<float>> residuals;
+  if (!c.residuals.empty()) residuals = fbb_.CreateVector(c.residuals);
+  flatbuffers::Offset<flatbuffers::Vector<int>> truth;
+  if (!c.truth.empty()) truth = fbb_.CreateVector(c.truth);
+  fb::MarkerCloudBuilder b(fbb_);
+  b.add_frame(c.frame);
+  b.add_stream(c.stream);
+  b.add_capture_ns(c.capture_ns);
+  b.add_send_ns(c.send_ns);
+  b.add_points(points);
+  if (!c.residuals.empty()) b.add_residuals(residuals);
+  if (!c.truth.empty()) b.add_truth(truth);
+  return finish(fb::Body::MarkerCloud, b.Finish().Union());
+}
+
+Encoder::Bytes Encoder::candidates(const BatchHeader& h, const CandidateSet* const* sets,
+                                   std::size_t count) {
+  fbb_.Clear();
+  auto& set_offsets = set_offsets_;
+  auto& cands = candidate_offsets_;
+  set_offsets.clear();
+  for (std::size_t s = 0; s < count; ++s) {
+    const CandidateSet& set = *sets[s];
+    cands.clear();
+    for (std::size_t i = 0; i < set.size(); ++i) {
+      const Candidate& c = set[i];
+      const auto points = fbb_.CreateVector(c.points);
+      fb::Vec3* pos = nullptr;
+      const auto positions = fbb_.CreateUninitializedVectorOfStructs(c.positions.size(), &pos);
+      for (std::size_t k = 0; k < c.positions.size(); ++k) pos[k] = to_fb(c.positions[k]);
+      const fb::Mat3 rotation(flatbuffers::span<const double, 9>(c.pose.rotation.m.data(), 9));
+      const fb::Vec3 translation = to_fb(c.pose.translation);
+      fb::CandidateBuilder b(fbb_);
+      b.add_points(points);
+      b.add_positions(positions);
+      b.add_rotation(&rotation);
+      b.add_translation(&translation);
+      b.add_observed(c.observed);
+      b.add_residual_mm(c.residual_mm);
+      b.add_score(c.score);
+      cands.push_back(b.Finish());
+    }
+    set_offsets.push_back(fb::CreateCandidateSet(fbb_, static_cast<std::uint16_t>(set.part),
+                                                 fbb_.CreateVector(cands)));
+  }
+  const auto sets_vec = fbb_.CreateVector(set_offsets);
+  fb::CandidateBatchBuilder b(fbb_);
+  b.add_frame(h.frame);
+  b.add_stream(h.stream);
+  b.add_model_id(h.model_id);
+  b.add_sets(sets_vec);
+  b.add_compute_us(h.compute_us);
+  b.add_received_ns(h.received_ns);
+  b.add_send_ns(h.send_ns);
+  return finish(fb::Body::CandidateBatch, b.Finish().Union());
+}
+
+Encoder::Bytes Encoder::frame(const FrameHeader& h, const Labeling& labeling,
+                              const std::vector<bool>& answered, const std::vector<int>& truth) {
+  fbb_.Clear();
+  fb::MarkerState* ms = nullptr;
+  const auto markers = fbb_.CreateUninitializedVectorOfStructs(labeling.markers.size(), &ms);
+  for (std::size_t m = 0; m < labeling.markers.size(); ++m) {
+    const MarkerLabel& l = labeling.markers[m];
+    ms[m] = fb::MarkerState(to_fb(l.position), l.point, static_cast<fb::MarkerStatus>(l.status));
+  }
+  const auto unlabeled = fbb_.CreateVector(labeling.unlabeled);
+  fb::PartState* ps = nullptr;
+  int missing = 0;
+  const auto parts = fbb_.CreateUninitializedVectorOfStructs(labeling.parts.size(), &ps);
+  for (std::size_t p = 0; p < labeling.parts.size(); ++p) {
+    const PartPlacement& pp = labeling.parts[p];
+    const bool ok = p < answered.size() && answered[p];
+    if (!ok) ++missing;
+    Quat q;
+    if (pp.found) q = to_quaternion(pp.pose.rotation);
+    ps[p] = fb::PartState(fb::Quat(q.w, q.x, q.y, q.z), to_fb(pp.pose.translation), pp.residual_mm,
+                          static_cast<std::uint8_t>(pp.observed), pp.found, pp.from_hint, ok);
+  }
+  flatbuffers::Offset<flatbuffers::Vector<int>> truth_vec;
+  if (!truth.empty()) truth_vec = fbb_.CreateVector(truth);
+  const fb::StageTimes times(h.search_us, h.select_us, h.wait_us);
+  fb::LabeledFrameBuilder b(fbb_);
+  b.add_frame(h.frame);
+  b.add_stream(h.stream);
+  b.add_model_id(h.model_id);
+  b.add_capture_ns(h.capture_ns);
+  b.add_cloud_send_ns(h.cloud_send_ns);
+  b.add_publish_ns(h.publish_ns);
+  b.add_point_count(h.point_count);
+  b.add_markers(markers);
+  b.add_unlabeled(unlabeled);
+  b.add_parts(parts);
+  b.add_times(&times);
+  b.add_parts_missing(static_cast<std::uint16_t>(missing));
+  if (!truth.empty()) b.add_truth(truth_vec);
+  return finish(fb::Body::LabeledFrame, b.Finish().Union());
+}
+
+Encoder::Bytes Encoder::model(const Model& model, std::uint64_t id) {
+  fbb_.Clear();
+  const auto markers = fbb_.CreateVectorOfStrings(model.markers);
+  std::vector<flatbuffers::Offset<fb::PartDescription>> parts;
+  for (std::size_t p = 0; p < model.parts.size(); ++p) {
+    std::vector<std::uint16_t> ms, links;
+    for (int m : model.parts[p].markers) ms.push_back(static_cast<std::uint16_t>(m));
+    for (const auto& l : model.parts[p].links)
+      links.push_back(static_cast<std::uint16_t>(l.marker));
+    parts.push_back(fb::CreatePartDescription(fbb_, fbb_.CreateString(model.parts[p].name),
+                                              fbb_.CreateVector(ms), fbb_.CreateVector(links)));
+  }
+  const auto parts_vec = fbb_.CreateVector(parts);
+  return finish(fb::Body::ModelDescription,
+                fb::CreateModelDescription(fbb_, id, markers, parts_vec).Union());
+}
+
+Received open(const void* data, std::size_t size) {
+  Received r;
+  const auto* bytes = static_cast<const std::uint8_t*>(data);
+  if (size < 8 || !flatbuffers::BufferHasIdentifier(bytes, fb::EnvelopeIdentifier())) {
+    r.rejection = Rejection::invalid;
+    r.detail = "not a mocap message (" + std::to_string(size) + " bytes, no MCAP identifier)";
+    return r;
+  }
+  flatbuffers::Verifier verifier(bytes, size, /*max_depth=*/16, /*max_tables=*/100000);
+  if (!fb::VerifyEnvelopeBuffer(verifier)) {
+    r.rejection = Rejection::invalid;
+    r.detail = "FlatBuffers verifier failed (" + std::to_string(size) + " bytes)";
+    return r;
+  }
+  const fb::Envelope* env = fb::GetEnvelope(bytes);
+  if (env->version() != kSchemaVersion) {
+    r.rejection = Rejection::wrong_version;
+    r.detail = "schema version " + std::to_string(env->version()) + ", expected " +
+               std::to_string(kSchemaVersion);
+    return r;
+  }
+  if (env->body_type() == fb::Body::NONE || env->body() == nullptr) {
+    r.rejection = Rejection::wrong_type;
+    r.detail = "message has no body";
+    return r;
+  }
+  r.envelope = env;
+  return r;
+}
+
+Rejection read_cloud(const fb::MarkerCloud& in, CloudMessage& out, std::size_t max_points,
+                     std::string& detail) {
+  const std::size_t n = length(in.points());
+  if (n > max_points) {
+    return bad(detail, "cloud of " + std::to_string(n) + " points, over the limit of " +
+                           std::to_string(max_points));
+  }
+  const std::size_t nr = length(in.residuals()), nt = length(in.truth());
+  if (nr != 0 && nr != n) return bad(detail, "residuals do not match the points");
+  if (nt != 0 && nt != n) return bad(detail, "truth does not match the points");
+  out.frame = in.frame();
+  out.stream = in.stream();
+  out.capture_ns = in.capture_ns();
+  out.send_ns = in.send_ns();
+  out.points.resize(n);
+  for (std::size_t i = 0; i < n; ++i) out.points[i] = from_fb(*in.points()->Get(at(i)));
+  assign(out.residuals, in.residuals());
+  assign(out.truth, in.truth());
+  return Rejection::none;
+}
+
+BatchHeader read_batch_header(const fb::CandidateBatch& in) {
+  return {in.frame(), in.stream(), in.model_id(), in.compute_us(), in.received_ns(), in.send_ns()};
+}
+
+Rejection read_candidates(const fb::CandidateBatch& in, const Model& model, std::size_t point_count,
+                          std::vector<CandidateSet>& sets, std::vector<int>& touched,
+                          std::string& detail) {
+  touched.clear();
+  if (!in.sets()) return Rejection::none;
+  // Check everything first, so that a bad batch leaves `sets` as it was.
+  for (const fb::CandidateSet* set : *in.sets()) {
+    if (set->part() >= model.parts.size()) {
+      return bad(detail, "unknown part index " + std::to_string(set->part()));
+    }
+    const Part& part = model.parts[set->part()];
+    if (!set->candidates()) continue;
+    for (const fb::Candidate* c : *set->candidates()) {
+      if (length(c->points()) != part.size() || length(c->positions()) != part.size()) {
+        return bad(detail, "candidate of part " + part.name + " has the wrong number of slots");
+      }
+      for (int p : *c->points()) {
+        if (p < -1 || p >= static_cast<long>(point_count)) {
+          return bad(detail, "candidate of part " + part.name + " names point " +
+                                 std::to_string(p) + " of " + std::to_string(point_count));
+        }
+      }
+      if (!c->rotation() || !c->translation() || !finite(*c->translation()) ||
+          !std::isfinite(c->score()) || !std::isfinite(c->residual_mm())) {
+        return bad(detail, "candidate of part " + part.name + " has no finite pose or score");
+      }
+      for (std::size_t k = 0; k < 9; ++k) {
+        if (!std::isfinite(c->rotation()->m()->Get(at(k)))) {
+          return bad(detail, "candidate of part " + part.name + " has a non-finite rotation");
+        }
+      }
+    }
+  }
+  for (const fb::CandidateSet* set : *in.sets()) {
+    CandidateSet& out = sets[set->part()];
+    out.part = set->part();
+    out.clear();
+    touched.push_back(set->part());
+    if (!set->candidates()) continue;
+    for (const fb::Candidate* c : *set->candidates()) {
+      Candidate& cand = out.add(c->points()->size());
+      for (unsigned k = 0; k < c->points()->size(); ++k) {
+        cand.points[k] = c->points()->Get(k);
+        cand.positions[k] = from_fb(*c->positions()->Get(k));
+      }
+      for (std::size_t k = 0; k < 9; ++k) cand.pose.rotation.m[k] = c->rotation()->m()->Get(at(k));
+      cand.pose.translation = from_fb(*c->translation());
+      cand.observed = c->observed();
+      cand.residual_mm = c->residual_mm();
+      cand.score = c->score();
+    }
+  }
+  return Rejection::none;
+}
+
+Rejection read_frame(const fb::LabeledFrame& in, const ModelInfo& model, FrameMessage& out,
+                     std::string& detail) {
+  if (in.model_id() != model.model_id) return bad(detail, "frame of another model");
+  if (length(in.markers()) != model.markers.size() || length(in.parts()) != model.parts.size()) {
+    return bad(detail, "frame does not match the model's markers and parts");
+  }
+  const std::size_t points = in.point_count();
+  auto& h = out.header;
+  h.frame = in.frame();
+  h.stream = in.stream();
+  h.model_id = in.model_id();
+  h.capture_ns = in.capture_ns();
+  h.cloud_send_ns = in.cloud_send_ns();
+  h.publish_ns = in.publish_ns();
+  h.point_count = in.point_count();
+  if (in.times()) {
+    h.search_us = in.times()->search_us();
+    h.select_us = in.times()->select_us();
+    h.wait_us = in.times()->wait_us();
+  }
+  out.labeling.reset(model.markers.size(), model.parts.size());
+  for (unsigned m = 0; m < in.markers()->size(); ++m) {
+    const fb::MarkerState* s = in.markers()->Get(m);
+    MarkerLabel& l = out.labeling.markers[m];
+    if (s->point() < -1 || s->point() >= static_cast<long>(points)) {
+      return bad(detail, "marker names point " + std::to_string(s->point()));
+    }
+    l.position = from_fb(s->position());
+    l.point = s->point();
+    const auto st = static_cast<std::uint8_t>(s->status());
+    if (st > 2) return bad(detail, "unknown marker status " + std::to_string(st));
+    l.status = static_cast<MarkerStatus>(st);
+  }
+  out.answered.assign(model.parts.size(), false);
+  for (unsigned p = 0; p < in.parts()->size(); ++p) {
+    const fb::PartState* s = in.parts()->Get(p);
+    PartPlacement& pp = out.labeling.parts[p];
+    pp.found = s->found();
+    pp.from_hint = s->from_hint();
+    pp.observed = s->observed();
+    pp.residual_mm = s->residual_mm();
+    const fb::Quat& q = s->rotation();
+    pp.pose.rotation = pp.found ? to_matrix(Quat{q.w(), q.x(), q.y(), q.z()}) : Mat3{};
+    pp.pose.translation = from_fb(s->translation());
+    out.answered[p] = s->answered();
+  }
+  assign(out.labeling.unlabeled, in.unlabeled());
+  out.labeling.times = {0, h.search_us, h.select_us};
+  out.parts_missing = in.parts_missing();
+  assign(out.truth, in.truth());
+  return Rejection::none;
+}
+
+Rejection read_model(const fb::ModelDescription& in, ModelInfo& out, std::string& detail) {
+  out = ModelInfo{};
+  out.model_id = in.model_id();
+  if (in.markers()) {
+    for (const auto* s : *in.markers()) out.markers.push_back(s->str());
+  }
+  if (in.parts()) {
+    for (const fb::PartDescription* p : *in.parts()) {
+      ModelInfo::PartInfo info;
+      info.name = p->name() ? p->name()->str() : "";
+      if (p->markers()) {
+        for (auto m : *p->markers()) {
+          if (m >= out.markers.size()) return bad(detail, "part names an unknown marker");
+          info.markers.push_back(m);
+        }
+      }
+      if (p->links()) {
+        for (auto m : *p->links()) {
+          if (m >= out.markers.size()) return bad(detail, "link names an unknown marker");
+          info.links.push_back(m);
+        }
+      }
+      out.parts.push_back(std::move(info));
+    }
+  }
+  return Rejection::none;
+}
+
+ModelInfo model_info(const Model& model) {
+  ModelInfo info;
+  info.model_id = model_id(model);
+  info.markers = model.markers;
+  for (const Part& p : model.parts) {
+    ModelInfo::PartInfo pi{p.name, p.markers, {}};
+    for (const auto& l : p.links) pi.links.push_back(l.marker);
+    info.parts.push_back(std::move(pi));
+  }
+  return info;
+}
+
+}  // namespace mocap::wire

@@ -1,0 +1,203 @@
+#include <doctest/doctest.h>
+
+#include <cstring>
+
+#include "mocap/labeler.hpp"
+#include "mocap/perturb.hpp"
+#include "mocap/wire.hpp"
+#include "toy_body.hpp"
+
+using namespace mocap;
+
+namespace {
+
+std::vector<std::uint8_t> copy(const wire::Encoder::Bytes& b) {
+  return std::vector<std::uint8_t>(b.data, b.data + b.size);
+}
+
+struct Frame {
+  Model model = toy::model();
+  std::vector<Vec3> points;
+  std::vector<int> truth;
+  Frame() {
+    const Trial t = toy::trial(1, 3);
+    Perturber perturber(t.marker_count(), Perturbation{});
+    PerturbedFrame f;
+    perturber.apply(t, 0, f);
+    points = f.points;
+    truth = f.truth;
+  }
+};
+
+}  // namespace
+
+TEST_CASE("a cloud survives the round trip and numbers its messages") {
+  wire::Encoder enc(42);
+  wire::CloudMessage c;
+  c.frame = 7;
+  c.stream = 9;
+  c.capture_ns = 123;
+  c.send_ns = 456;
+  c.points = {{1, 2, 3}, {4.5, -6, 1e-9}};
+  c.truth = {3, -1};
+  const auto first = copy(enc.cloud(c));
+  const auto second = copy(enc.cloud(c));
+  const wire::Received r = wire::open(second.data(), second.size());
+  REQUIRE(r.rejection == wire::Rejection::none);
+  CHECK(r.type() == fb::Body::MarkerCloud);
+  CHECK(r.origin().sender == 42);
+  CHECK(r.origin().sequence == 1);
+  CHECK(wire::open(first.data(), first.size()).origin().sequence == 0);
+  wire::CloudMessage back;
+  std::string detail;
+  REQUIRE(wire::read_cloud(*r.envelope->body_as_MarkerCloud(), back, 100, detail) ==
+          wire::Rejection::none);
+  CHECK(back.frame == 7);
+  CHECK(back.stream == 9);
+  CHECK(back.capture_ns == 123);
+  CHECK(back.send_ns == 456);
+  CHECK(back.points == c.points);
+  CHECK(back.truth == c.truth);
+  CHECK(back.residuals.empty());
+  SUBCASE("a cloud over the point limit is rejected") {
+    CHECK(wire::read_cloud(*r.envelope->body_as_MarkerCloud(), back, 1, detail) ==
+          wire::Rejection::bad_content);
+    CHECK(detail.find("limit") != std::string::npos);
+  }
+}
+
+TEST_CASE("truncated, bit-flipped, foreign and empty buffers are rejected, never read") {
+  wire::Encoder enc(1);
+  wire::CloudMessage c;
+  c.points.assign(48, Vec3{100, 200, 300});
+  const auto good = copy(enc.cloud(c));
+  CHECK(wire::open(good.data(), good.size()).rejection == wire::Rejection::none);
+  for (std::size_t n = 0; n < good.size(); n += 7) {
+    CHECK(wire::open(good.data(), n).rejection != wire::Rejection::none);
+  }
+  CHECK(wire::open(nullptr, 0).rejection == wire::Rejection::invalid);
+  const std::string text = "hello, this is not a flatbuffer at all";
+  CHECK(wire::open(text.data(), text.size()).rejection == wire::Rejection::invalid);
+  // Flip every bit of the header and offsets in turn: each result is either rejected or, where
+  // the flip only changed a value, still safe to read.
+  for (std::size_t byte = 0; byte < 64 && byte < good.size(); ++byte) {
+    for (int bit = 0; bit < 8; ++bit) {
+      auto bad = good;
+      bad[byte] = static_cast<std::uint8_t>(bad[byte] ^ (1u << bit));
+      const wire::Received r = wire::open(bad.data(), bad.size());
+      if (r.rejection != wire::Rejection::none) continue;
+      if (r.type() != fb::Body::MarkerCloud) continue;
+      wire::CloudMessage out;
+      std::string detail;
+      wire::read_cloud(*r.envelope->body_as_MarkerCloud(), out, 100000, detail);
+    }
+  }
+}
+
+TEST_CASE("a message of another schema version is rejected with the version named") {
+  flatbuffers::FlatBufferBuilder fbb;
+  const auto cloud = fb::CreateMarkerCloud(fbb, 1);
+  fb::FinishEnvelopeBuffer(fbb, fb::CreateEnvelope(fbb, wire::kSchemaVersion + 1, 0, 0,
+                                                   fb::Body::MarkerCloud, cloud.Union()));
+  const wire::Received r = wire::open(fbb.GetBufferPointer(), fbb.GetSize());
+  CHECK(r.rejection == wire::Rejection::wrong_version);
+  CHECK(r.detail.find(std::to_string(wire::kSchemaVersion + 1)) != std::string::npos);
+}
+
+TEST_CASE("candidate sets cross the wire bit for bit and are checked against the model") {
+  Frame f;
+  const Cloud cloud{f.points.data(), f.points.size()};
+  DistanceTable table;
+  table.build(f.points.data(), f.points.size(), longest_seed_side(f.model));
+  std::vector<CandidateSet> sets(f.model.parts.size());
+  std::vector<const CandidateSet*> ptrs;
+  for (std::size_t p = 0; p < sets.size(); ++p) {
+    sets[p].part = static_cast<int>(p);
+    search_part(f.model, static_cast<int>(p), cloud, table, sets[p]);
+    ptrs.push_back(&sets[p]);
+  }
+  REQUIRE(!sets[0].empty());
+  wire::Encoder enc(5);
+  const wire::BatchHeader h{11, 2, wire::model_id(f.model), 3.5f, 10, 20};
+  const auto bytes = copy(enc.candidates(h, ptrs.data(), ptrs.size()));
+  const wire::Received r = wire::open(bytes.data(), bytes.size());
+  REQUIRE(r.type() == fb::Body::CandidateBatch);
+  const auto& batch = *r.envelope->body_as_CandidateBatch();
+  CHECK(wire::read_batch_header(batch).frame == 11);
+  CHECK(wire::read_batch_header(batch).model_id == h.model_id);
+  std::vector<CandidateSet> back(f.model.parts.size());
+  std::vector<int> touched;
+  std::string detail;
+  REQUIRE(wire::read_candidates(batch, f.model, f.points.size(), back, touched, detail) ==
+          wire::Rejection::none);
+  CHECK(touched.size() == sets.size());
+  for (std::size_t p = 0; p < sets.size(); ++p) {
+    REQUIRE(back[p].size() == sets[p].size());
+    for (std::size_t i = 0; i < sets[p].size(); ++i) {
+      CHECK(back[p][i].points == sets[p][i].points);
+      CHECK(back[p][i].score == sets[p][i].score);
+      CHECK(back[p][i].pose.rotation.m == sets[p][i].pose.rotation.m);
+      CHECK(back[p][i].positions == sets[p][i].positions);
+    }
+  }
+  SUBCASE("a point index beyond the cloud is bad content and leaves the sets as they were") {
+    back[0].clear();
+    CHECK(wire::read_candidates(batch, f.model, 2, back, touched, detail) ==
+          wire::Rejection::bad_content);
+    CHECK(back[0].empty());
+  }
+}
+
+TEST_CASE("a labeled frame and the model description round-trip with names") {
+  Frame f;
+  Labeler labeler(f.model);
+  const Labeling& l = labeler.label(f.points);
+  wire::Encoder enc(3);
+  const wire::ModelInfo info = wire::model_info(f.model);
+  const auto model_bytes = copy(enc.model(f.model, info.model_id));
+  const wire::Received rm = wire::open(model_bytes.data(), model_bytes.size());
+  REQUIRE(rm.type() == fb::Body::ModelDescription);
+  wire::ModelInfo got;
+  std::string detail;
+  REQUIRE(wire::read_model(*rm.envelope->body_as_ModelDescription(), got, detail) ==
+          wire::Rejection::none);
+  CHECK(got.markers == f.model.markers);
+  REQUIRE(got.parts.size() == f.model.parts.size());
+  CHECK(got.parts[1].name == "lower");
+  CHECK(got.parts[1].markers == f.model.parts[1].markers);
+
+  wire::FrameHeader h;
+  h.frame = 99;
+  h.model_id = info.model_id;
+  h.point_count = static_cast<std::uint32_t>(f.points.size());
+  std::vector<bool> answered(f.model.parts.size(), true);
+  answered[2] = false;
+  const auto bytes = copy(enc.frame(h, l, answered, f.truth));
+  const wire::Received r = wire::open(bytes.data(), bytes.size());
+  REQUIRE(r.type() == fb::Body::LabeledFrame);
+  wire::FrameMessage back;
+  REQUIRE(wire::read_frame(*r.envelope->body_as_LabeledFrame(), got, back, detail) ==
+          wire::Rejection::none);
+  CHECK(back.header.frame == 99);
+  CHECK(back.parts_missing == 1);
+  CHECK(back.answered == answered);
+  CHECK(back.truth == f.truth);
+  CHECK(back.labeling.unlabeled == l.unlabeled);
+  for (std::size_t m = 0; m < l.markers.size(); ++m) {
+    CHECK(back.labeling.markers[m].point == l.markers[m].point);
+    CHECK(back.labeling.markers[m].status == l.markers[m].status);
+  }
+  for (std::size_t p = 0; p < l.parts.size(); ++p) {
+    CHECK(back.labeling.parts[p].found == l.parts[p].found);
+    if (!l.parts[p].found) continue;
+    for (std::size_t k = 0; k < 9; ++k) {
+      CHECK(back.labeling.parts[p].pose.rotation.m[k] ==
+            doctest::Approx(l.parts[p].pose.rotation.m[k]).epsilon(1e-12));
+    }
+  }
+  SUBCASE("a frame of another model is refused") {
+    got.model_id ^= 1;
+    CHECK(wire::read_frame(*r.envelope->body_as_LabeledFrame(), got, back, detail) ==
+          wire::Rejection::bad_content);
+  }
+}
