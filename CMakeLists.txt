@@ -32,6 +32,7 @@ endif()
 
 add_subdirectory(schema)
 add_subdirectory(common)
+add_subdirectory(clients)
 add_subdirectory(services)
 
 if(MOCAP_BUILD_TESTS)

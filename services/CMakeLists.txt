@@ -1,1 +1,5 @@
 add_subdirectory(mocap)
+add_subdirectory(ingest)
+add_subdirectory(searcher)
+add_subdirectory(selector)
+add_subdirectory(sub)

@@ -81,4 +81,29 @@ void Perturber::apply(const Trial& trial, std::size_t frame, PerturbedFrame& out
   }
 }
 
+const std::vector<std::string>& perturbation_options() {
+  static const std::vector<std::string> names = {"occlude", "gap-frames", "ghosts", "noise-mm",
+                                                 "seed"};
+  return names;
+}
+
+const char* perturbation_help() {
+  return R"(  --occlude R         fraction of marker-frames removed, in contiguous gaps (default 0)
+  --gap-frames G      mean gap length in frames (default 10)
+  --ghosts K          spurious points per frame in the subject's box grown by 0.3 m (default 0)
+  --noise-mm S        Gaussian noise per axis, mm (default 0)
+  --seed N            seed of shuffling and perturbation (default 1)
+)";
+}
+
+Perturbation perturbation_from(const Args& args) {
+  Perturbation p;
+  p.occlude = args.number("occlude", 0, 0, 0.95);
+  p.gap_frames = args.number("gap-frames", 10, 1, 1e6);
+  p.ghosts = static_cast<int>(args.integer("ghosts", 0, 0, 10000));
+  p.noise_mm = args.number("noise-mm", 0, 0, 100);
+  p.seed = static_cast<std::uint64_t>(args.integer("seed", 1, 0, 1L << 62));
+  return p;
+}
+
 }  // namespace mocap

@@ -41,14 +41,6 @@ range-of-motion trial. A:B are frame indices counted from 0, both included.
   -o, --output FILE   the model file to write (JSON)
 )";
 
-constexpr const char* kPerturbHelp =
-    R"(  --occlude R         fraction of marker-frames removed, in contiguous gaps (default 0)
-  --gap-frames G      mean gap length in frames (default 10)
-  --ghosts K          spurious points per frame in the subject's box grown by 0.3 m (default 0)
-  --noise-mm S        Gaussian noise per axis, mm (default 0)
-  --seed N            seed of shuffling and perturbation (default 1)
-)";
-
 constexpr const char* kLabelHelp =
     R"(usage: mocap label --model MODEL.json --input FILE -o OUT [options]
 
@@ -83,9 +75,6 @@ ground-truth labels, as TRC or C3D. Ghosts are written as extra markers named Gh
   --model-out FILE    also write the model calibrated on the built-in subject
 )";
 
-const std::vector<std::string> kPerturbOptions = {"occlude", "gap-frames", "ghosts", "noise-mm",
-                                                  "seed"};
-
 std::vector<std::string> with(std::vector<std::string> a, const std::vector<std::string>& b) {
   a.insert(a.end(), b.begin(), b.end());
   return a;
@@ -106,16 +95,6 @@ std::vector<const char*> expand_short(int argc, const char* const* argv) {
     if (std::string(a) == "-o") a = "--output";
   }
   return out;
-}
-
-Perturbation perturbation_from(const Args& args) {
-  Perturbation p;
-  p.occlude = args.number("occlude", 0, 0, 0.95);
-  p.gap_frames = args.number("gap-frames", 10, 1, 1e6);
-  p.ghosts = static_cast<int>(args.integer("ghosts", 0, 0, 10000));
-  p.noise_mm = args.number("noise-mm", 0, 0, 100);
-  p.seed = static_cast<std::uint64_t>(args.integer("seed", 1, 0, 1L << 62));
-  return p;
 }
 
 int calibrate_command(const Args& args, std::ostream& out) {
@@ -295,13 +274,14 @@ int run(int argc, const char* const* argv, std::ostream& out, std::ostream& err)
   }
   if (wants_help(argc, argv)) {
     out << it->help;
-    if (it->perturb) out << kPerturbHelp;
+    if (it->perturb) out << perturbation_help();
     return kOk;
   }
   try {
     const auto expanded = expand_short(argc, argv);
     const Args args(argc, expanded.data(), 2,
-                    it->perturb ? with(it->options, kPerturbOptions) : it->options, it->flags);
+                    it->perturb ? with(it->options, perturbation_options()) : it->options,
+                    it->flags);
     if (!args.positional().empty()) {
       throw UsageError("unexpected argument \"" + args.positional().front() + "\"");
     }

@@ -4,6 +4,7 @@
 #include <random>
 #include <vector>
 
+#include "mocap/args.hpp"
 #include "mocap/geometry.hpp"
 #include "mocap/trial.hpp"
 
@@ -18,6 +19,13 @@ struct Perturbation {
   std::uint64_t seed = 1;
   bool shuffle = true;  ///< randomise the point order of every frame
 };
+
+/// The perturbation options every command that replays a trial takes (`mocap eval`, `mocap
+/// label`, `mocap-ingest`, `mocap run`): occlude, gap-frames, ghosts, noise-mm, seed.
+const std::vector<std::string>& perturbation_options();
+const char* perturbation_help();
+/// Reads them; UsageError naming the option when a value is out of range.
+Perturbation perturbation_from(const Args& args);
 
 /// One frame as a camera system would deliver it, with the truth kept aside.
 struct PerturbedFrame {

@@ -1,0 +1,120 @@
+#include "mocap/client.hpp"
+
+#include <zmq.hpp>
+
+#include "mocap/net.hpp"
+
+namespace mocap::client {
+
+const MarkerLabel* Frame::marker(std::string_view label) const {
+  for (std::size_t m = 0; m < model->markers.size(); ++m) {
+    if (model->markers[m] == label) return &message.labeling.markers[m];
+  }
+  return nullptr;
+}
+
+const PartPlacement* Frame::part(std::string_view name) const {
+  for (std::size_t p = 0; p < model->parts.size(); ++p) {
+    if (model->parts[p].name == name) return &message.labeling.parts[p];
+  }
+  return nullptr;
+}
+
+struct Subscriber::Impl {
+  zmq::context_t context{1};
+  zmq::socket_t socket;
+  wire::ModelInfo model;
+  bool have_model = false;
+  Frame frame;
+  Stats stats;
+  net::SequenceTracker sequences;
+  std::string detail;
+  zmq::message_t msg;
+
+  /// Handles one message; true when it was a frame now in `frame`.
+  bool handle() {
+    const wire::Received r = wire::open(msg.data(), msg.size());
+    if (r.rejection == wire::Rejection::wrong_version) {
+      ++stats.wrong_version;
+      return false;
+    }
+    if (r.rejection != wire::Rejection::none) {
+      ++stats.invalid;
+      return false;
+    }
+    const std::uint64_t restarts = sequences.restarts();
+    stats.gaps += sequences.seen(r.origin().sender, r.origin().sequence);
+    if (sequences.restarts() != restarts) ++stats.sender_restarts;
+    if (r.type() == fb::Body::ModelDescription) {
+      wire::ModelInfo info;
+      if (wire::read_model(*r.envelope->body_as_ModelDescription(), info, detail) !=
+          wire::Rejection::none) {
+        ++stats.invalid;
+        return false;
+      }
+      if (have_model && info.model_id != model.model_id) ++stats.model_changes;
+      if (!have_model || info.model_id != model.model_id) model = std::move(info);
+      have_model = true;
+      return false;
+    }
+    if (r.type() != fb::Body::LabeledFrame) return false;
+    if (!have_model) {
+      ++stats.before_model;
+      return false;
+    }
+    if (wire::read_frame(*r.envelope->body_as_LabeledFrame(), model, frame.message, detail) !=
+        wire::Rejection::none) {
+      ++stats.invalid;
+      return false;
+    }
+    frame.model = &model;
+    frame.received_ns = net::now_ns();
+    ++stats.frames;
+    return true;
+  }
+};
+
+Subscriber::Subscriber(const std::string& endpoint, const SocketOptions& options)
+    : impl_(std::make_unique<Impl>()) {
+  impl_->socket = net::open_socket(impl_->context, zmq::socket_type::sub, options);
+  impl_->socket.set(zmq::sockopt::subscribe, "");
+  impl_->socket.connect(endpoint);
+}
+
+Subscriber::~Subscriber() {
+  impl_->socket.close();
+  impl_->context.shutdown();
+}
+
+const Frame* Subscriber::next(std::chrono::milliseconds timeout) {
+  const auto end = std::chrono::steady_clock::now() + timeout;
+  zmq::pollitem_t item{impl_->socket.handle(), 0, ZMQ_POLLIN, 0};
+  for (;;) {
+    while (impl_->socket.recv(impl_->msg, zmq::recv_flags::dontwait)) {
+      if (impl_->handle()) return &impl_->frame;
+    }
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
+        end - std::chrono::steady_clock::now());
+    if (left.count() <= 0) return nullptr;
+    const int rc = zmq_poll(&item, 1, static_cast<long>(left.count()));
+    if (rc < 0) {
+      if (zmq_errno() == EINTR) return nullptr;
+      throw zmq::error_t();
+    }
+  }
+}
+
+void Subscriber::run(const std::function<void(const Frame&)>& on_frame,
+                     const std::function<bool()>& keep_going, std::chrono::milliseconds poll) {
+  while (keep_going()) {
+    if (const Frame* f = next(poll)) on_frame(*f);
+  }
+}
+
+const wire::ModelInfo* Subscriber::model() const {
+  return impl_->have_model ? &impl_->model : nullptr;
+}
+
+const Stats& Subscriber::stats() const { return impl_->stats; }
+
+}  // namespace mocap::client

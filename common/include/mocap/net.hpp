@@ -1,0 +1,95 @@
+#pragma once
+
+#include <chrono>
+#include <cstdint>
+#include <initializer_list>
+#include <map>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include <zmq.hpp>
+
+#include "mocap/config.hpp"
+
+/// Messaging helpers shared by the services: sockets with the deployment's options, clean stop on
+/// signals, structured logs, sequence-gap counting. The algorithm code never includes this.
+namespace mocap::net {
+
+/// Nanoseconds since the Unix epoch (the capture and send stamps of the messages).
+std::int64_t now_ns();
+
+/// A socket with every option of `options` applied (high-water marks, linger, reconnect
+/// back-off, TCP keepalive, maximum message size, send timeout).
+zmq::socket_t open_socket(zmq::context_t& context, zmq::socket_type type,
+                          const SocketOptions& options);
+
+/// The endpoint a socket is bound to (resolves `tcp://host:*` to the port chosen).
+std::string bound_endpoint(zmq::socket_t& socket);
+
+/// Connects and waits up to `timeout` until the connection is up (a socket monitor's CONNECTED
+/// event), so that a service reports ready only once its peer can take messages. Returns false
+/// at the timeout; the socket stays connecting in the background either way.
+bool connect_and_wait(zmq::context_t& context, zmq::socket_t& socket, const std::string& endpoint,
+                      std::chrono::milliseconds timeout);
+
+/// SIGINT and SIGTERM set a flag and make `fd()` readable, so that a poll returns at once. The
+/// handler does nothing else. Install once per process.
+class StopSignal {
+ public:
+  static void install();
+  static bool requested();
+  /// Readable once a stop was requested; poll it next to the sockets.
+  static int fd();
+};
+
+/// One structured log line to stderr, logfmt (`key=value`), which journald keeps as is:
+/// `ts=2026-12-13T04:40:56.123Z service=mocap-selector event=bound endpoint=tcp://...`.
+void log(const std::string& service, const std::string& event,
+         std::initializer_list<std::pair<const char*, std::string>> fields = {});
+
+/// Logs the first event of a burst at once and then at most one line a second with the count
+/// since, so a flood of bad messages costs one line per burst, not one per message.
+class BurstLog {
+ public:
+  BurstLog(std::string service, std::string event) : service_(std::move(service)), event_(event) {}
+  void hit(const std::string& detail);
+
+ private:
+  std::string service_, event_;
+  std::chrono::steady_clock::time_point last_{};
+  std::uint64_t suppressed_ = 0;
+};
+
+/// Counts messages missing from each sender's numbering (Envelope.sequence). A sender that starts
+/// again from 0 (a restarted process) is a restart, not a gap.
+class SequenceTracker {
+ public:
+  /// Returns how many messages were missed before this one (0 when in order).
+  std::uint64_t seen(std::uint64_t sender, std::uint64_t sequence);
+  std::uint64_t gaps() const { return gaps_; }
+  std::uint64_t restarts() const { return restarts_; }
+  std::size_t senders() const { return next_.size(); }
+
+ private:
+  std::map<std::uint64_t, std::uint64_t> next_;
+  std::uint64_t gaps_ = 0, restarts_ = 0;
+};
+
+/// A random 64-bit id for this process (Envelope.sender, MarkerCloud.stream).
+std::uint64_t random_id();
+
+/// Waits on a fixed set of sockets plus the stop signal; allocates nothing per wait.
+class Poller {
+ public:
+  explicit Poller(const std::vector<zmq::socket_t*>& sockets);
+  /// Blocks until a socket is readable, a stop is requested or the timeout passes. Returns false
+  /// when a stop was requested.
+  bool wait(std::chrono::milliseconds timeout);
+  bool readable(std::size_t i) const { return (items_[i].revents & ZMQ_POLLIN) != 0; }
+
+ private:
+  std::vector<zmq::pollitem_t> items_;
+};
+
+}  // namespace mocap::net

@@ -1,0 +1,193 @@
+#include "mocap/net.hpp"
+
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cerrno>
+#include <csignal>
+#include <cstdio>
+#include <cstring>
+#include <ctime>
+#include <random>
+
+namespace mocap::net {
+
+std::int64_t now_ns() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+zmq::socket_t open_socket(zmq::context_t& context, zmq::socket_type type, const SocketOptions& o) {
+  zmq::socket_t s(context, type);
+  s.set(zmq::sockopt::sndhwm, o.sndhwm);
+  s.set(zmq::sockopt::rcvhwm, o.rcvhwm);
+  s.set(zmq::sockopt::linger, o.linger_ms);
+  s.set(zmq::sockopt::reconnect_ivl, o.reconnect_ivl_ms);
+  s.set(zmq::sockopt::reconnect_ivl_max, o.reconnect_ivl_max_ms);
+  s.set(zmq::sockopt::maxmsgsize, static_cast<std::int64_t>(o.max_msg_bytes));
+  s.set(zmq::sockopt::tcp_keepalive, o.tcp_keepalive);
+  if (o.tcp_keepalive) {
+    s.set(zmq::sockopt::tcp_keepalive_idle, o.tcp_keepalive_idle_s);
+    s.set(zmq::sockopt::tcp_keepalive_intvl, o.tcp_keepalive_intvl_s);
+    s.set(zmq::sockopt::tcp_keepalive_cnt, o.tcp_keepalive_cnt);
+  }
+  if (type == zmq::socket_type::push) s.set(zmq::sockopt::sndtimeo, o.send_timeout_ms);
+  // Queue only to peers that are connected: a message for a peer that is gone is dropped and
+  // counted instead of waiting in a pipe for a reconnect that may never come.
+  if (type == zmq::socket_type::push) s.set(zmq::sockopt::immediate, 1);
+  return s;
+}
+
+std::string bound_endpoint(zmq::socket_t& socket) {
+  return socket.get(zmq::sockopt::last_endpoint);
+}
+
+bool connect_and_wait(zmq::context_t& context, zmq::socket_t& socket, const std::string& endpoint,
+                      std::chrono::milliseconds timeout) {
+  static std::atomic<int> counter{0};
+  const std::string address = "inproc://monitor-" + std::to_string(counter++);
+  if (zmq_socket_monitor(socket.handle(), address.c_str(), ZMQ_EVENT_CONNECTED) != 0) {
+    throw zmq::error_t();
+  }
+  zmq::socket_t monitor(context, zmq::socket_type::pair);
+  monitor.set(zmq::sockopt::linger, 0);
+  monitor.connect(address);
+  socket.connect(endpoint);
+  bool connected = false;
+  const auto end = std::chrono::steady_clock::now() + timeout;
+  zmq::pollitem_t item{monitor.handle(), 0, ZMQ_POLLIN, 0};
+  while (!connected && !StopSignal::requested()) {
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
+        end - std::chrono::steady_clock::now());
+    if (left.count() <= 0) break;
+    const int rc = zmq_poll(&item, 1, static_cast<long>(left.count()));
+    if (rc < 0 && zmq_errno() != EINTR) throw zmq::error_t();
+    if (rc <= 0) continue;
+    zmq::message_t event, where;
+    if (!monitor.recv(event) || !monitor.recv(where)) break;
+    std::uint16_t id = 0;
+    if (event.size() >= 2) std::memcpy(&id, event.data(), 2);
+    connected = id == ZMQ_EVENT_CONNECTED;
+  }
+  zmq_socket_monitor(socket.handle(), nullptr, 0);
+  return connected;
+}
+
+namespace {
+
+std::atomic<bool> g_stop{false};
+int g_pipe[2] = {-1, -1};
+
+extern "C" void on_signal(int) {
+  g_stop.store(true);
+  const char byte = 1;
+  // write() is async-signal-safe; a full pipe already wakes the poll.
+  [[maybe_unused]] const auto n = ::write(g_pipe[1], &byte, 1);
+}
+
+}  // namespace
+
+void StopSignal::install() {
+  if (g_pipe[0] >= 0) return;
+  if (::pipe(g_pipe) != 0) throw std::runtime_error("pipe() failed");
+  for (int fd : g_pipe) {
+    ::fcntl(fd, F_SETFL, ::fcntl(fd, F_GETFL) | O_NONBLOCK);
+    ::fcntl(fd, F_SETFD, FD_CLOEXEC);
+  }
+  struct sigaction sa = {};
+  sa.sa_handler = on_signal;
+  sigemptyset(&sa.sa_mask);
+  sigaction(SIGINT, &sa, nullptr);
+  sigaction(SIGTERM, &sa, nullptr);
+  std::signal(SIGPIPE, SIG_IGN);
+}
+
+bool StopSignal::requested() { return g_stop.load(); }
+int StopSignal::fd() { return g_pipe[0]; }
+
+void log(const std::string& service, const std::string& event,
+         std::initializer_list<std::pair<const char*, std::string>> fields) {
+  const auto now = std::chrono::system_clock::now();
+  const std::time_t t = std::chrono::system_clock::to_time_t(now);
+  const auto ms =
+      std::chrono::duration_cast<std::chrono::milliseconds>(now.time_since_epoch()) % 1000;
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char stamp[32];
+  std::strftime(stamp, sizeof stamp, "%Y-%m-%dT%H:%M:%S", &tm);
+  std::string line = std::string("ts=") + stamp + "." +
+                     std::to_string(1000 + ms.count()).substr(1) + "Z service=" + service +
+                     " event=" + event;
+  for (const auto& [k, v] : fields) {
+    const bool quote = v.empty() || v.find_first_of(" \"=") != std::string::npos;
+    line += std::string(" ") + k + "=";
+    if (quote) {
+      line += '"';
+      for (char ch : v) {
+        if (ch == '"' || ch == '\\') line += '\\';
+        line += (ch == '\n') ? ' ' : ch;
+      }
+      line += '"';
+    } else {
+      line += v;
+    }
+  }
+  line += '\n';
+  std::fputs(line.c_str(), stderr);
+}
+
+void BurstLog::hit(const std::string& detail) {
+  const auto now = std::chrono::steady_clock::now();
+  if (now - last_ < std::chrono::seconds(1)) {
+    ++suppressed_;
+    return;
+  }
+  if (suppressed_ > 0) {
+    log(service_, event_,
+        {{"detail", detail}, {"more_since_last_line", std::to_string(suppressed_)}});
+  } else {
+    log(service_, event_, {{"detail", detail}});
+  }
+  suppressed_ = 0;
+  last_ = now;
+}
+
+std::uint64_t SequenceTracker::seen(std::uint64_t sender, std::uint64_t sequence) {
+  auto [it, fresh] = next_.try_emplace(sender, sequence + 1);
+  if (fresh) return 0;
+  std::uint64_t missed = 0;
+  if (sequence >= it->second) {
+    missed = sequence - it->second;
+    gaps_ += missed;
+  } else {
+    ++restarts_;  // numbering went back: the sender started again
+  }
+  it->second = sequence + 1;
+  return missed;
+}
+
+std::uint64_t random_id() {
+  std::random_device rd;
+  return (static_cast<std::uint64_t>(rd()) << 32) ^ rd() ^ static_cast<std::uint64_t>(::getpid()) ^
+         static_cast<std::uint64_t>(now_ns());
+}
+
+Poller::Poller(const std::vector<zmq::socket_t*>& sockets) {
+  for (auto* s : sockets) items_.push_back({s->handle(), 0, ZMQ_POLLIN, 0});
+  items_.push_back({nullptr, StopSignal::fd(), ZMQ_POLLIN, 0});
+}
+
+bool Poller::wait(std::chrono::milliseconds timeout) {
+  for (auto& item : items_) item.revents = 0;
+  if (!StopSignal::requested()) {
+    // EINTR (a signal arrived) is not an error here: the stop flag says what happened.
+    const int rc = zmq_poll(items_.data(), static_cast<int>(items_.size()),
+                            static_cast<long>(timeout.count()));
+    if (rc < 0 && zmq_errno() != EINTR) throw zmq::error_t();
+  }
+  return !StopSignal::requested();
+}
+
+}  // namespace mocap::net

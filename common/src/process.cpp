@@ -1,0 +1,146 @@
+#include "mocap/process.hpp"
+
+#include <fcntl.h>
+#include <poll.h>
+#include <signal.h>
+#include <sys/prctl.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <climits>
+#include <cstring>
+
+#include "mocap/error.hpp"
+
+namespace mocap {
+
+namespace {
+
+int decode_status(int raw) {
+  if (WIFEXITED(raw)) return WEXITSTATUS(raw);
+  if (WIFSIGNALED(raw)) return 128 + WTERMSIG(raw);
+  return -1;
+}
+
+}  // namespace
+
+ChildProcess::ChildProcess(const std::vector<std::string>& argv) {
+  if (argv.empty()) throw Error("no program to start");
+  int fds[2];
+  if (::pipe2(fds, O_CLOEXEC) != 0) throw Error("pipe: " + std::string(std::strerror(errno)));
+  std::vector<char*> args;
+  for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
+  args.push_back(nullptr);
+  const pid_t parent = ::getpid();
+  pid_ = ::fork();
+  if (pid_ < 0) {
+    ::close(fds[0]);
+    ::close(fds[1]);
+    throw Error("fork: " + std::string(std::strerror(errno)));
+  }
+  if (pid_ == 0) {
+    // Child: die with the parent; stdout to the pipe.
+    ::prctl(PR_SET_PDEATHSIG, SIGTERM);
+    if (::getppid() != parent) ::_exit(127);
+    ::dup2(fds[1], STDOUT_FILENO);
+    ::execv(args[0], args.data());
+    const char msg[] = "exec failed\n";
+    [[maybe_unused]] auto n = ::write(STDERR_FILENO, msg, sizeof msg - 1);
+    ::_exit(127);
+  }
+  ::close(fds[1]);
+  out_fd_ = fds[0];
+}
+
+ChildProcess::~ChildProcess() {
+  if (running()) stop(std::chrono::milliseconds(1000));
+  if (out_fd_ >= 0) ::close(out_fd_);
+}
+
+bool ChildProcess::pump(std::chrono::milliseconds timeout) {
+  if (out_fd_ < 0) return false;
+  pollfd p{out_fd_, POLLIN, 0};
+  const int rc = ::poll(&p, 1, static_cast<int>(timeout.count()));
+  if (rc <= 0) return true;
+  char buf[65536];
+  const ssize_t n = ::read(out_fd_, buf, sizeof buf);
+  if (n <= 0) {
+    if (n < 0 && errno == EINTR) return true;
+    ::close(out_fd_);
+    out_fd_ = -1;
+    if (!buffer_.empty()) lines_.push_back(std::move(buffer_));
+    buffer_.clear();
+    return false;
+  }
+  buffer_.append(buf, static_cast<std::size_t>(n));
+  std::size_t start = 0;
+  for (std::size_t nl; (nl = buffer_.find('\n', start)) != std::string::npos; start = nl + 1) {
+    lines_.push_back(buffer_.substr(start, nl - start));
+  }
+  buffer_.erase(0, start);
+  return true;
+}
+
+std::optional<std::string> ChildProcess::read_line(std::chrono::milliseconds timeout) {
+  const auto end = std::chrono::steady_clock::now() + timeout;
+  while (next_line_ >= lines_.size()) {
+    const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
+        end - std::chrono::steady_clock::now());
+    if (left.count() <= 0 || out_fd_ < 0) break;
+    if (!pump(left)) break;
+  }
+  if (next_line_ < lines_.size()) return lines_[next_line_++];
+  return std::nullopt;
+}
+
+void ChildProcess::signal(int sig) {
+  if (running()) ::kill(pid_, sig);
+}
+
+std::optional<int> ChildProcess::wait(std::chrono::milliseconds timeout) {
+  if (status_) return status_;
+  const auto end = std::chrono::steady_clock::now() + timeout;
+  for (;;) {
+    int raw = 0;
+    const pid_t r = ::waitpid(pid_, &raw, WNOHANG);
+    if (r == pid_) {
+      status_ = decode_status(raw);
+      while (pump(std::chrono::milliseconds(0)) && out_fd_ >= 0) {
+        pollfd p{out_fd_, POLLIN, 0};
+        if (::poll(&p, 1, 0) <= 0) break;
+      }
+      return status_;
+    }
+    if (r < 0 && errno != EINTR) {
+      status_ = -1;
+      return status_;
+    }
+    if (std::chrono::steady_clock::now() >= end) return std::nullopt;
+    // Read stdout while waiting, so a child blocked on a full pipe can finish.
+    if (out_fd_ >= 0) {
+      pump(std::chrono::milliseconds(10));
+    } else {
+      ::usleep(10000);
+    }
+  }
+}
+
+int ChildProcess::stop(std::chrono::milliseconds grace) {
+  if (!running()) return *status_;
+  signal(SIGTERM);
+  if (auto s = wait(grace)) return *s;
+  signal(SIGKILL);
+  return wait(std::chrono::milliseconds(5000)).value_or(-1);
+}
+
+std::string executable_dir() {
+  char buf[PATH_MAX];
+  const ssize_t n = ::readlink("/proc/self/exe", buf, sizeof buf - 1);
+  if (n <= 0) return ".";
+  std::string path(buf, static_cast<std::size_t>(n));
+  const auto slash = path.rfind('/');
+  return slash == std::string::npos ? "." : path.substr(0, slash);
+}
+
+}  // namespace mocap

@@ -1,0 +1,55 @@
+#include "mocap/service.hpp"
+
+#include <cstdio>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <zmq.hpp>
+
+#include "mocap/error.hpp"
+#include "mocap/net.hpp"
+#include "mocap/synth.hpp"
+
+namespace mocap::net {
+
+int run_service(int argc, const char* const* argv, const ServiceSpec& spec,
+                const std::function<int(const Args&, const Config&)>& body) {
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--help" || a == "-h") {
+      std::cout << spec.usage << "\n" << config_help();
+      return 0;
+    }
+  }
+  try {
+    std::vector<std::string> options = spec.options;
+    for (const auto& k : config_flags()) options.push_back(k);
+    const Args args(argc, argv, 1, options, spec.flags);
+    if (!args.positional().empty()) {
+      throw UsageError("unexpected argument \"" + args.positional().front() + "\"");
+    }
+    const Config config = load_config(args);
+    StopSignal::install();
+    return body(args, config);
+  } catch (const UsageError& e) {
+    std::cerr << spec.name << ": " << e.what() << " (see --help)\n";
+    return 2;
+  } catch (const zmq::error_t& e) {
+    log(spec.name, "failed", {{"error", std::string("zmq: ") + e.what()}});
+    return 1;
+  } catch (const std::exception& e) {
+    log(spec.name, "failed", {{"error", e.what()}});
+    return 1;
+  }
+}
+
+Model load_service_model(const Config& config) {
+  return config.model.empty() ? synth::model() : load_model(config.model);
+}
+
+void print_event(const std::string& event, const nlohmann::json& fields) {
+  nlohmann::json line = {{"event", event}};
+  for (const auto& [k, v] : fields.items()) line[k] = v;
+  std::cout << line.dump() << std::endl;
+}
+
+}  // namespace mocap::net

@@ -1,0 +1,3 @@
+#include "ingest.hpp"
+
+int main(int argc, char** argv) { return mocap::ingest::main(argc, argv); }

@@ -1,0 +1,5 @@
+add_library(mocap_searcher_lib STATIC searcher.cpp)
+target_link_libraries(mocap_searcher_lib PUBLIC mocap::net PRIVATE mocap_warnings)
+add_executable(mocap-searcher main.cpp)
+target_link_libraries(mocap-searcher PRIVATE mocap_searcher_lib mocap_warnings)
+install(TARGETS mocap-searcher RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -1,0 +1,162 @@
+#include "searcher.hpp"
+
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "mocap/distance_table.hpp"
+#include "mocap/error.hpp"
+#include "mocap/net.hpp"
+#include "mocap/search.hpp"
+#include "mocap/service.hpp"
+#include "mocap/wire.hpp"
+
+namespace mocap::searcher {
+
+namespace {
+
+constexpr const char* kName = "mocap-searcher";
+
+constexpr const char* kUsage =
+    R"(usage: mocap-searcher (--part NAME[,NAME...] | --all-parts) [options]
+
+Subscribes to the marker clouds (clouds_connect), searches the given parts of the model in each
+frame and pushes one candidate batch per frame to the selector (candidates_connect): a candidate
+set for every part it serves, empty when the part is not found. Run one per part, or one process
+for several parts on a host with few cores; the selector does not care which process sends what.
+  --part NAMES        comma-separated part names of the model
+  --all-parts         every part of the model
+)";
+
+struct Counters {
+  std::uint64_t received = 0, sent = 0, invalid = 0, dropped = 0, gaps = 0;
+  double compute_us_total = 0;
+};
+
+std::vector<int> parts_to_serve(const Args& args, const Model& model) {
+  std::vector<int> parts;
+  if (args.flag("all-parts")) {
+    if (args.has("part")) throw UsageError("--part and --all-parts are alternatives");
+    for (std::size_t p = 0; p < model.parts.size(); ++p) parts.push_back(static_cast<int>(p));
+    return parts;
+  }
+  std::stringstream list(args.required("part"));
+  for (std::string name; std::getline(list, name, ',');) {
+    const int p = model.find_part(name);
+    if (p < 0) {
+      std::string known;
+      for (const auto& part : model.parts) known += " " + part.name;
+      throw UsageError("the model has no part \"" + name + "\"; its parts:" + known);
+    }
+    parts.push_back(p);
+  }
+  if (parts.empty()) throw UsageError("--part names no part");
+  return parts;
+}
+
+}  // namespace
+
+int main(int argc, const char* const* argv) {
+  const net::ServiceSpec spec{kName, kUsage, {"part"}, {"all-parts"}};
+  return net::run_service(argc, argv, spec, [](const Args& args, const Config& config) {
+    const Model model = net::load_service_model(config);
+    const std::vector<int> parts = parts_to_serve(args, model);
+    const std::uint64_t model_id = wire::model_id(model);
+    std::string names;
+    for (int p : parts)
+      names += (names.empty() ? "" : ",") + model.parts[static_cast<std::size_t>(p)].name;
+
+    zmq::context_t ctx(1);
+    zmq::socket_t sub = net::open_socket(ctx, zmq::socket_type::sub, config.sockets);
+    sub.set(zmq::sockopt::subscribe, "");
+    sub.connect(config.clouds_connect);
+    zmq::socket_t push = net::open_socket(ctx, zmq::socket_type::push, config.sockets);
+    const bool connected = net::connect_and_wait(ctx, push, config.candidates_connect,
+                                                 std::chrono::milliseconds(2000));
+    net::log(kName, "started",
+             {{"parts", names},
+              {"clouds", config.clouds_connect},
+              {"candidates", config.candidates_connect},
+              {"selector", connected ? "connected" : "not yet connected"}});
+    net::print_event("ready",
+                     {{"service", kName}, {"parts", names}, {"selector_connected", connected}});
+
+    // The table covers the longest seed side of the whole model, so that every searcher sees
+    // exactly the table the single-process Labeler builds.
+    const double table_length = longest_seed_side(model);
+    DistanceTable table;
+    std::vector<CandidateSet> sets(parts.size());
+    std::vector<const CandidateSet*> set_ptrs;
+    for (std::size_t i = 0; i < parts.size(); ++i) {
+      sets[i].part = parts[i];
+      set_ptrs.push_back(&sets[i]);
+    }
+    wire::Encoder enc(net::random_id());
+    wire::CloudMessage cloud;
+    Counters counters;
+    net::SequenceTracker sequences;
+    net::BurstLog invalid(kName, "invalid_cloud"), dropped(kName, "send_dropped");
+    net::Poller poller({&sub});
+    zmq::message_t msg;
+    std::string detail;
+    while (poller.wait(std::chrono::milliseconds(1000))) {
+      if (!poller.readable(0)) continue;
+      while (sub.recv(msg, zmq::recv_flags::dontwait)) {
+        const std::int64_t received_ns = net::now_ns();
+        ++counters.received;
+        const wire::Received r = wire::open(msg.data(), msg.size());
+        wire::Rejection why = r.rejection;
+        detail = r.detail;
+        if (why == wire::Rejection::none && r.type() != fb::Body::MarkerCloud) {
+          why = wire::Rejection::wrong_type;
+          detail = "expected a MarkerCloud";
+        }
+        if (why == wire::Rejection::none) {
+          why = wire::read_cloud(*r.envelope->body_as_MarkerCloud(), cloud,
+                                 static_cast<std::size_t>(config.max_points), detail);
+        }
+        if (why != wire::Rejection::none) {
+          ++counters.invalid;
+          invalid.hit(std::string(wire::to_string(why)) + ": " + detail);
+          continue;
+        }
+        counters.gaps += sequences.seen(r.origin().sender, r.origin().sequence);
+        const auto t0 = std::chrono::steady_clock::now();
+        const Cloud c{cloud.points.data(), cloud.points.size()};
+        table.build(c.points, c.size, table_length);
+        for (auto& set : sets) search_part(model, set.part, c, table, set);
+        const float compute_us =
+            std::chrono::duration<float, std::micro>(std::chrono::steady_clock::now() - t0).count();
+        counters.compute_us_total += compute_us;
+        const wire::BatchHeader h{cloud.frame, cloud.stream, model_id,
+                                  compute_us,  received_ns,  net::now_ns()};
+        const auto bytes = enc.candidates(h, set_ptrs.data(), set_ptrs.size());
+        // Never block the search on a slow selector: a batch that cannot be queued is dropped
+        // and counted (the selector's deadline covers it).
+        if (push.send(zmq::const_buffer(bytes.data, bytes.size), zmq::send_flags::dontwait)) {
+          ++counters.sent;
+        } else {
+          ++counters.dropped;
+          dropped.hit("selector not accepting (high-water mark or not connected)");
+        }
+      }
+    }
+    net::log(kName, "stopped", {{"parts", names}, {"sent", std::to_string(counters.sent)}});
+    net::print_event(
+        "summary",
+        {{"service", kName},
+         {"parts", names},
+         {"received", counters.received},
+         {"sent", counters.sent},
+         {"invalid", counters.invalid},
+         {"dropped", counters.dropped},
+         {"gaps", counters.gaps},
+         {"compute_us_mean",
+          counters.received ? counters.compute_us_total / double(counters.received) : 0}});
+    sub.close();
+    push.close();
+    ctx.shutdown();
+    return 0;
+  });
+}
+
+}  // namespace mocap::searcher

@@ -1,0 +1,5 @@
+add_library(mocap_selector_lib STATIC selector.cpp)
+target_link_libraries(mocap_selector_lib PUBLIC mocap::net PRIVATE mocap_warnings)
+add_executable(mocap-selector main.cpp)
+target_link_libraries(mocap-selector PRIVATE mocap_selector_lib mocap_warnings)
+install(TARGETS mocap-selector RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -1,0 +1,386 @@
+#include "selector.hpp"
+
+#include <deque>
+#include <memory>
+#include <nlohmann/json.hpp>
+
+#include "mocap/net.hpp"
+#include "mocap/select.hpp"
+#include "mocap/service.hpp"
+#include "mocap/wire.hpp"
+
+namespace mocap::selector {
+
+namespace {
+
+constexpr const char* kName = "mocap-selector";
+
+constexpr const char* kUsage = R"(usage: mocap-selector [options]
+
+Subscribes to the marker clouds (clouds_connect) and pulls the searchers' candidate sets
+(candidates_bind). A frame is complete when every part's set has arrived; at deadline_ms after
+its cloud it is published with what arrived, the missing parts marked. Frames are published once
+each and in order (frames_bind, with the model description for every subscriber that joins and
+once a second); sets that arrive for a frame already published are dropped and counted.
+)";
+
+using Clock = std::chrono::steady_clock;
+
+struct Counters {
+  std::uint64_t clouds = 0, batches = 0, published = 0, complete = 0, partial = 0;
+  std::uint64_t late_sets = 0, late_clouds = 0, invalid = 0, wrong_model = 0, orphans = 0;
+  std::uint64_t overflow = 0, cloud_gaps = 0, batch_gaps = 0, stream_changes = 0;
+  std::uint64_t send_failed = 0;
+};
+
+/// One frame waiting for its candidate sets.
+struct Pending {
+  std::uint64_t frame = 0;
+  bool have_cloud = false;
+  wire::CloudMessage cloud;
+  Clock::time_point arrived{}, deadline{};
+  std::vector<CandidateSet> sets;  ///< per part
+  std::vector<bool> answered;      ///< per part
+  std::size_t answered_count = 0;
+  float search_us = 0;
+  Clock::time_point last_set{};
+  std::vector<zmq::message_t> early;  ///< batches that came before the cloud, decoded with it
+
+  void reset(std::size_t parts, std::uint64_t f) {
+    frame = f;
+    have_cloud = false;
+    sets.resize(parts);
+    for (std::size_t p = 0; p < parts; ++p) {
+      sets[p].part = static_cast<int>(p);
+      sets[p].clear();
+    }
+    answered.assign(parts, false);
+    answered_count = 0;
+    search_us = 0;
+    early.clear();
+  }
+};
+
+class Selector {
+ public:
+  Selector(const Config& config, Model model)
+      : config_(config),
+        model_(std::move(model)),
+        model_id_(wire::model_id(model_)),
+        deadline_(std::chrono::microseconds(static_cast<long>(config.deadline_ms * 1000))),
+        enc_(net::random_id()),
+        invalid_log_(kName, "invalid_message"),
+        late_log_(kName, "late_set"),
+        model_log_(kName, "wrong_model") {
+    set_ptrs_.resize(model_.parts.size());
+  }
+
+  int run();
+
+ private:
+  void on_cloud(zmq::message_t& msg);
+  void on_batch(zmq::message_t& msg);
+  /// Decodes a batch into its frame; false (counted) when it is bad.
+  bool apply_batch(Pending& p, const fb::CandidateBatch& batch);
+  Pending* find_or_add(std::uint64_t frame);
+  void flush(Clock::time_point now);
+  void publish(Pending& p);
+  void send_model();
+  bool is_late(std::uint64_t frame) const { return have_published_ && frame <= last_published_; }
+  nlohmann::json summary() const;
+
+  Config config_;
+  Model model_;
+  std::uint64_t model_id_;
+  Clock::duration deadline_;
+  wire::Encoder enc_;
+  zmq::socket_t* pub_ = nullptr;
+  std::deque<std::unique_ptr<Pending>> pending_;  ///< by frame number, oldest first
+  std::vector<std::unique_ptr<Pending>> free_;
+  std::uint64_t stream_ = 0;
+  bool have_stream_ = false;
+  std::uint64_t last_published_ = 0;
+  bool have_published_ = false;
+  Labeling current_, previous_;
+  bool have_previous_ = false;
+  SelectScratch scratch_;
+  std::vector<const CandidateSet*> set_ptrs_;
+  std::vector<int> touched_;
+  std::string detail_;
+  Counters counters_;
+  net::SequenceTracker cloud_seq_, batch_seq_;
+  net::BurstLog invalid_log_, late_log_, model_log_;
+  Clock::time_point last_model_sent_{};
+};
+
+Pending* Selector::find_or_add(std::uint64_t frame) {
+  auto it = std::lower_bound(
+      pending_.begin(), pending_.end(), frame,
+      [](const std::unique_ptr<Pending>& p, std::uint64_t f) { return p->frame < f; });
+  if (it != pending_.end() && (*it)->frame == frame) return it->get();
+  std::unique_ptr<Pending> p;
+  if (!free_.empty()) {
+    p = std::move(free_.back());
+    free_.pop_back();
+  } else {
+    p = std::make_unique<Pending>();
+  }
+  p->reset(model_.parts.size(), frame);
+  p->arrived = Clock::now();
+  p->deadline = p->arrived + deadline_;
+  return pending_.insert(it, std::move(p))->get();
+}
+
+void Selector::on_cloud(zmq::message_t& msg) {
+  ++counters_.clouds;
+  const wire::Received r = wire::open(msg.data(), msg.size());
+  if (r.rejection != wire::Rejection::none || r.type() != fb::Body::MarkerCloud) {
+    ++counters_.invalid;
+    invalid_log_.hit("cloud: " + (r.detail.empty() ? std::string("not a MarkerCloud") : r.detail));
+    return;
+  }
+  const fb::MarkerCloud& in = *r.envelope->body_as_MarkerCloud();
+  counters_.cloud_gaps += cloud_seq_.seen(r.origin().sender, r.origin().sequence);
+  if (!have_stream_ || in.stream() != stream_) {
+    if (have_stream_) {
+      ++counters_.stream_changes;
+      net::log(kName, "stream_changed", {{"abandoned", std::to_string(pending_.size())}});
+    }
+    // A new source run: its frame numbers start again; nothing of the old one is kept.
+    while (!pending_.empty()) {
+      free_.push_back(std::move(pending_.front()));
+      pending_.pop_front();
+    }
+    stream_ = in.stream();
+    have_stream_ = true;
+    have_published_ = false;
+    have_previous_ = false;
+  }
+  if (is_late(in.frame())) {
+    ++counters_.late_clouds;
+    return;
+  }
+  Pending& p = *find_or_add(in.frame());
+  if (p.have_cloud) {
+    ++counters_.invalid;
+    invalid_log_.hit("duplicate cloud for frame " + std::to_string(in.frame()));
+    return;
+  }
+  if (wire::read_cloud(in, p.cloud, static_cast<std::size_t>(config_.max_points), detail_) !=
+      wire::Rejection::none) {
+    ++counters_.invalid;
+    invalid_log_.hit("cloud: " + detail_);
+    return;
+  }
+  p.have_cloud = true;
+  p.arrived = Clock::now();
+  p.deadline = p.arrived + deadline_;
+  for (auto& early : p.early) {
+    const wire::Received e = wire::open(early.data(), early.size());
+    apply_batch(p, *e.envelope->body_as_CandidateBatch());
+  }
+  p.early.clear();
+}
+
+bool Selector::apply_batch(Pending& p, const fb::CandidateBatch& batch) {
+  if (wire::read_candidates(batch, model_, p.cloud.points.size(), p.sets, touched_, detail_) !=
+      wire::Rejection::none) {
+    ++counters_.invalid;
+    invalid_log_.hit("candidates: " + detail_);
+    return false;
+  }
+  for (int part : touched_) {
+    const auto i = static_cast<std::size_t>(part);
+    if (!p.answered[i]) ++p.answered_count;
+    p.answered[i] = true;
+  }
+  p.search_us = std::max(p.search_us, batch.compute_us());
+  p.last_set = Clock::now();
+  return true;
+}
+
+void Selector::on_batch(zmq::message_t& msg) {
+  ++counters_.batches;
+  const wire::Received r = wire::open(msg.data(), msg.size());
+  if (r.rejection != wire::Rejection::none || r.type() != fb::Body::CandidateBatch) {
+    ++counters_.invalid;
+    invalid_log_.hit("batch: " +
+                     (r.detail.empty() ? std::string("not a CandidateBatch") : r.detail));
+    return;
+  }
+  const fb::CandidateBatch& batch = *r.envelope->body_as_CandidateBatch();
+  counters_.batch_gaps += batch_seq_.seen(r.origin().sender, r.origin().sequence);
+  if (batch.model_id() != model_id_) {
+    ++counters_.wrong_model;
+    model_log_.hit("a searcher uses another model (model_id " + std::to_string(batch.model_id()) +
+                   ", expected " + std::to_string(model_id_) + ")");
+    return;
+  }
+  if (!have_stream_ || batch.stream() != stream_ || is_late(batch.frame())) {
+    ++counters_.late_sets;
+    late_log_.hit("frame " + std::to_string(batch.frame()) +
+                  " already published or of an old stream");
+    return;
+  }
+  Pending& p = *find_or_add(batch.frame());
+  if (p.have_cloud) {
+    apply_batch(p, batch);
+  } else {
+    p.early.push_back(std::move(msg));
+  }
+}
+
+void Selector::flush(Clock::time_point now) {
+  while (!pending_.empty()) {
+    Pending& p = *pending_.front();
+    const bool overflow = pending_.size() > static_cast<std::size_t>(config_.max_pending);
+    if (!p.have_cloud) {
+      // Sets of a frame whose cloud never came (lost upstream): give up at its deadline.
+      if (now < p.deadline && !overflow) break;
+      ++counters_.orphans;
+    } else if (p.answered_count == model_.parts.size() || now >= p.deadline || overflow) {
+      if (overflow) ++counters_.overflow;
+      publish(p);
+    } else {
+      break;
+    }
+    free_.push_back(std::move(pending_.front()));
+    pending_.pop_front();
+  }
+}
+
+void Selector::publish(Pending& p) {
+  for (std::size_t i = 0; i < set_ptrs_.size(); ++i)
+    set_ptrs_[i] = p.answered[i] ? &p.sets[i] : nullptr;
+  const Cloud cloud{p.cloud.points.data(), p.cloud.points.size()};
+  const auto t0 = Clock::now();
+  std::swap(current_, previous_);
+  select(model_, cloud, set_ptrs_, have_previous_ ? &previous_ : nullptr, current_, scratch_);
+  have_previous_ = true;
+  const auto t1 = Clock::now();
+  const bool complete = p.answered_count == model_.parts.size();
+  wire::FrameHeader h;
+  h.frame = p.frame;
+  h.stream = stream_;
+  h.model_id = model_id_;
+  h.capture_ns = p.cloud.capture_ns;
+  h.cloud_send_ns = p.cloud.send_ns;
+  h.point_count = static_cast<std::uint32_t>(p.cloud.points.size());
+  h.search_us = p.search_us;
+  h.select_us = std::chrono::duration<float, std::micro>(t1 - t0).count();
+  h.wait_us =
+      std::chrono::duration<float, std::micro>((p.answered_count ? p.last_set : t0) - p.arrived)
+          .count();
+  current_.times = {0, p.search_us, h.select_us};
+  h.publish_ns = net::now_ns();
+  const auto bytes = enc_.frame(h, current_, p.answered, p.cloud.truth);
+  if (!pub_->send(zmq::const_buffer(bytes.data, bytes.size), zmq::send_flags::dontwait)) {
+    ++counters_.send_failed;
+  }
+  ++counters_.published;
+  ++(complete ? counters_.complete : counters_.partial);
+  last_published_ = p.frame;
+  have_published_ = true;
+}
+
+void Selector::send_model() {
+  const auto bytes = enc_.model(model_, model_id_);
+  pub_->send(zmq::const_buffer(bytes.data, bytes.size), zmq::send_flags::dontwait);
+  last_model_sent_ = Clock::now();
+}
+
+nlohmann::json Selector::summary() const {
+  const Counters& c = counters_;
+  return {{"service", kName},
+          {"clouds", c.clouds},
+          {"batches", c.batches},
+          {"published", c.published},
+          {"complete", c.complete},
+          {"partial", c.partial},
+          {"late_sets", c.late_sets},
+          {"late_clouds", c.late_clouds},
+          {"invalid", c.invalid},
+          {"wrong_model", c.wrong_model},
+          {"orphans", c.orphans},
+          {"overflow", c.overflow},
+          {"cloud_gaps", c.cloud_gaps},
+          {"batch_gaps", c.batch_gaps},
+          {"stream_changes", c.stream_changes},
+          {"send_failed", c.send_failed}};
+}
+
+int Selector::run() {
+  zmq::context_t ctx(1);
+  zmq::socket_t pull = net::open_socket(ctx, zmq::socket_type::pull, config_.sockets);
+  pull.bind(config_.candidates_bind);
+  // XPUB: a PUB that sees each subscriber join, so the model description goes out at once.
+  zmq::socket_t pub = net::open_socket(ctx, zmq::socket_type::xpub, config_.sockets);
+  pub.set(zmq::sockopt::xpub_verbose, 1);
+  pub.bind(config_.frames_bind);
+  pub_ = &pub;
+  zmq::socket_t sub = net::open_socket(ctx, zmq::socket_type::sub, config_.sockets);
+  sub.set(zmq::sockopt::subscribe, "");
+  sub.connect(config_.clouds_connect);
+  net::log(kName, "bound",
+           {{"candidates", net::bound_endpoint(pull)},
+            {"frames", net::bound_endpoint(pub)},
+            {"clouds", config_.clouds_connect},
+            {"deadline_ms", std::to_string(config_.deadline_ms)}});
+  net::print_event("ready", {{"service", kName},
+                             {"candidates", net::bound_endpoint(pull)},
+                             {"frames", net::bound_endpoint(pub)}});
+  net::Poller poller({&sub, &pull, &pub});
+  zmq::message_t msg;
+  for (;;) {
+    auto now = Clock::now();
+    auto timeout = std::chrono::milliseconds(1000);
+    if (!pending_.empty()) {
+      const auto left = pending_.front()->deadline - now;
+      timeout = std::clamp(std::chrono::ceil<std::chrono::milliseconds>(left),
+                           std::chrono::milliseconds(0), timeout);
+    }
+    if (!poller.wait(timeout)) break;
+    // Clouds first, so that a frame's sets find their cloud.
+    if (poller.readable(0)) {
+      while (sub.recv(msg, zmq::recv_flags::dontwait)) on_cloud(msg);
+    }
+    if (poller.readable(1)) {
+      while (pull.recv(msg, zmq::recv_flags::dontwait)) {
+        on_batch(msg);
+        flush(Clock::now());
+      }
+    }
+    if (poller.readable(2)) {
+      bool joined = false;
+      while (pub.recv(msg, zmq::recv_flags::dontwait)) {
+        if (msg.size() >= 1 && static_cast<const std::uint8_t*>(msg.data())[0] == 1) joined = true;
+      }
+      if (joined) {
+        net::log(kName, "subscriber_joined");
+        send_model();
+      }
+    }
+    now = Clock::now();
+    flush(now);
+    if (now - last_model_sent_ > std::chrono::seconds(1)) send_model();
+  }
+  net::log(kName, "stopped", {{"published", std::to_string(counters_.published)}});
+  net::print_event("summary", summary());
+  sub.close();
+  pull.close();
+  pub.close();
+  ctx.shutdown();
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, const char* const* argv) {
+  const net::ServiceSpec spec{kName, kUsage, {}, {}};
+  return net::run_service(argc, argv, spec, [](const Args&, const Config& config) {
+    Selector selector(config, net::load_service_model(config));
+    return selector.run();
+  });
+}
+
+}  // namespace mocap::selector

@@ -1,0 +1,5 @@
+add_library(mocap_sub_lib STATIC sub.cpp)
+target_link_libraries(mocap_sub_lib PUBLIC mocap::client PRIVATE mocap_warnings)
+add_executable(mocap-sub main.cpp)
+target_link_libraries(mocap-sub PRIVATE mocap_sub_lib mocap_warnings)
+install(TARGETS mocap-sub RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
