@@ -14,6 +14,7 @@
 #include "mocap/jsonl.hpp"
 #include "mocap/labeler.hpp"
 #include "mocap/synth.hpp"
+#include "run.hpp"
 
 namespace mocap::tool {
 
@@ -26,6 +27,7 @@ commands:
   label      label a file offline
   eval       measure labeling against a labeled trial
   synth      write the built-in synthetic subject
+  run        the whole distributed pipeline on this machine, scored against the truth
 
 Run `mocap <command> --help` for the options of one command.
 Exit codes: 0 success, 1 failure (bad file, model or data), 2 bad command line.
@@ -259,6 +261,12 @@ int run(int argc, const char* const* argv, std::ostream& out, std::ostream& err)
       {"calibrate", kCalibrateHelp, {"trial", "parts", "output"}, {}, calibrate_command, false},
       {"label", kLabelHelp, {"model", "input", "output", "frames"}, {}, label_command, true},
       {"eval", kEvalHelp, {"model", "trial", "frames"}, {"json", "progress"}, eval_command, true},
+      {"run",
+       kRunHelp,
+       {"model", "replay", "rate", "frames", "duration", "searchers", "deadline-ms"},
+       {"loop", "json", "quiet"},
+       run_command,
+       true},
       {"synth",
        kSynthHelp,
        {"output", "frames", "rate", "model-out"},

@@ -80,6 +80,8 @@ class Selector {
  private:
   void on_cloud(zmq::message_t& msg);
   void on_batch(zmq::message_t& msg);
+  /// Files a verified batch under its frame (or keeps it until its stream's first cloud).
+  void route_batch(zmq::message_t& msg, const fb::CandidateBatch& batch);
   /// Decodes a batch into its frame; false (counted) when it is bad.
   bool apply_batch(Pending& p, const fb::CandidateBatch& batch);
   Pending* find_or_add(std::uint64_t frame);
@@ -111,6 +113,9 @@ class Selector {
   net::SequenceTracker cloud_seq_, batch_seq_;
   net::BurstLog invalid_log_, late_log_, model_log_;
   Clock::time_point last_model_sent_{};
+  static constexpr std::size_t kMaxUnknownStream = 256;
+  std::deque<zmq::message_t> unknown_stream_;  ///< batches of a stream not yet seen
+  bool adopt_unknown_stream_ = false;
 };
 
 Pending* Selector::find_or_add(std::uint64_t frame) {
@@ -155,6 +160,7 @@ void Selector::on_cloud(zmq::message_t& msg) {
     have_stream_ = true;
     have_published_ = false;
     have_previous_ = false;
+    adopt_unknown_stream_ = true;
   }
   if (is_late(in.frame())) {
     ++counters_.late_clouds;
@@ -175,6 +181,21 @@ void Selector::on_cloud(zmq::message_t& msg) {
   p.have_cloud = true;
   p.arrived = Clock::now();
   p.deadline = p.arrived + deadline_;
+  if (adopt_unknown_stream_) {
+    // Batches that came before the stream's first cloud: those of this stream count now.
+    adopt_unknown_stream_ = false;
+    std::deque<zmq::message_t> stashed;
+    stashed.swap(unknown_stream_);
+    for (auto& m : stashed) {
+      const wire::Received e = wire::open(m.data(), m.size());
+      const fb::CandidateBatch& batch = *e.envelope->body_as_CandidateBatch();
+      if (batch.stream() == stream_) {
+        route_batch(m, batch);
+      } else {
+        ++counters_.late_sets;
+      }
+    }
+  }
   for (auto& early : p.early) {
     const wire::Received e = wire::open(early.data(), early.size());
     apply_batch(p, *e.envelope->body_as_CandidateBatch());
@@ -216,7 +237,20 @@ void Selector::on_batch(zmq::message_t& msg) {
                    ", expected " + std::to_string(model_id_) + ")");
     return;
   }
-  if (!have_stream_ || batch.stream() != stream_ || is_late(batch.frame())) {
+  route_batch(msg, batch);
+}
+
+void Selector::route_batch(zmq::message_t& msg, const fb::CandidateBatch& batch) {
+  if (!have_stream_ || batch.stream() != stream_) {
+    // Possibly the first frames of a new stream, whose cloud is still on its way: keep a few.
+    if (unknown_stream_.size() >= kMaxUnknownStream) {
+      unknown_stream_.pop_front();
+      ++counters_.late_sets;
+    }
+    unknown_stream_.push_back(std::move(msg));
+    return;
+  }
+  if (is_late(batch.frame())) {
     ++counters_.late_sets;
     late_log_.hit("frame " + std::to_string(batch.frame()) +
                   " already published or of an old stream");

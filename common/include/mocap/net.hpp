@@ -76,6 +76,9 @@ class SequenceTracker {
   std::uint64_t gaps_ = 0, restarts_ = 0;
 };
 
+/// A TCP port on 127.0.0.1 that is free now (the kernel's choice), for tests and `mocap run`.
+int free_tcp_port();
+
 /// A random 64-bit id for this process (Envelope.sender, MarkerCloud.stream).
 std::uint64_t random_id();
 

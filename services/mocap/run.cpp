@@ -1,0 +1,243 @@
+#include "run.hpp"
+
+#include <signal.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <ostream>
+
+#include "mocap/client.hpp"
+#include "mocap/error.hpp"
+#include "mocap/eval.hpp"
+#include "mocap/net.hpp"
+#include "mocap/process.hpp"
+#include "mocap/service.hpp"
+
+namespace mocap::tool {
+
+const char* const kRunHelp = R"(usage: mocap run [options]
+
+Starts the whole pipeline on this machine as child processes on loopback (free ports): the ingest
+(the built-in subject unless --replay), the part searchers, the selector, and a subscriber (this
+process) that compares every frame with the truth when the input is labeled. Shows live progress
+and ends with a summary; Ctrl-C stops everything.
+  --model FILE        calibrated model (default: the built-in subject's)
+  --replay FILE       replay a TRC or C3D file instead of the built-in subject
+  --rate HZ           frames per second (default: the file's rate; 240 for the built-in subject)
+  --loop              replay the file again and again
+  --frames N          stop after N frames
+  --duration S        stop after S seconds
+  --searchers N       searcher processes; the parts are split over them (default: one per part)
+  --deadline-ms MS    the selector's deadline after each cloud (default 5)
+  --json              print the summary as one JSON object on stdout
+  --quiet             no live progress
+)";
+
+namespace {
+
+double percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  const auto k = static_cast<std::size_t>(std::ceil(q * double(v.size())) - 1);
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
+  return v[k];
+}
+
+/// Waits for the child's {"event":"ready"} line; throws naming the program when it does not come.
+nlohmann::json wait_ready(ChildProcess& child, const std::string& what) {
+  for (;;) {
+    auto line = child.read_line(std::chrono::milliseconds(10000));
+    if (!line) {
+      throw Error(what + " did not report ready" +
+                  (child.wait(std::chrono::milliseconds(0)) ? " (it exited)" : ""));
+    }
+    const auto j = nlohmann::json::parse(*line, nullptr, false);
+    if (j.is_object() && j.value("event", "") == "ready") return j;
+  }
+}
+
+/// The last {"event":"summary"} line a child printed, or an empty object.
+nlohmann::json summary_of(const ChildProcess& child) {
+  for (auto it = child.lines().rbegin(); it != child.lines().rend(); ++it) {
+    const auto j = nlohmann::json::parse(*it, nullptr, false);
+    if (j.is_object() && j.value("event", "") == "summary") return j;
+  }
+  return nlohmann::json::object();
+}
+
+}  // namespace
+
+int run_command(const Args& args, std::ostream& out) {
+  net::StopSignal::install();
+  Config config;
+  if (auto m = args.get("model")) config.model = *m;
+  const Model model = net::load_service_model(config);
+  const auto searchers =
+      static_cast<std::size_t>(args.integer("searchers", static_cast<long>(model.parts.size()), 1,
+                                            static_cast<long>(model.parts.size())));
+  const double deadline_ms = args.number("deadline-ms", config.deadline_ms, 0, 60000);
+  const bool quiet = args.flag("quiet");
+  const std::string bin = executable_dir();
+
+  const std::string clouds = "tcp://127.0.0.1:" + std::to_string(net::free_tcp_port());
+  const std::string candidates = "tcp://127.0.0.1:" + std::to_string(net::free_tcp_port());
+  const std::string frames = "tcp://127.0.0.1:" + std::to_string(net::free_tcp_port());
+  std::vector<std::string> common = {
+      "--clouds-bind",     clouds,     "--clouds-connect",     clouds,
+      "--candidates-bind", candidates, "--candidates-connect", candidates,
+      "--frames-bind",     frames,     "--frames-connect",     frames};
+  if (!config.model.empty()) {
+    common.push_back("--model");
+    common.push_back(config.model);
+  }
+  auto argv_for = [&](const std::string& program, std::vector<std::string> extra) {
+    std::vector<std::string> argv = {bin + "/" + program};
+    argv.insert(argv.end(), common.begin(), common.end());
+    argv.insert(argv.end(), extra.begin(), extra.end());
+    return argv;
+  };
+
+  auto selector = std::make_unique<ChildProcess>(
+      argv_for("mocap-selector", {"--deadline-ms", std::to_string(deadline_ms)}));
+  wait_ready(*selector, "mocap-selector");
+
+  // This process is the subscriber; the selector sends the model description when it sees the
+  // subscription, so receiving it proves the link is up before any frame flows.
+  client::Subscriber sub(frames);
+  const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+  while (!sub.model()) {
+    sub.next(std::chrono::milliseconds(50));
+    if (std::chrono::steady_clock::now() > give_up)
+      throw Error("no model description from the selector");
+  }
+
+  std::vector<std::unique_ptr<ChildProcess>> searcher_procs;
+  for (std::size_t s = 0; s < searchers; ++s) {
+    std::string parts;
+    for (std::size_t p = s; p < model.parts.size(); p += searchers) {
+      parts += (parts.empty() ? "" : ",") + model.parts[p].name;
+    }
+    searcher_procs.push_back(
+        std::make_unique<ChildProcess>(argv_for("mocap-searcher", {"--part", parts})));
+  }
+  for (auto& s : searcher_procs) wait_ready(*s, "mocap-searcher");
+
+  std::vector<std::string> ingest_args = {"--wait-subscribers", std::to_string(searchers + 1)};
+  for (const char* key : {"replay", "rate", "frames", "duration"}) {
+    if (auto v = args.get(key)) {
+      ingest_args.push_back(std::string("--") + key);
+      ingest_args.push_back(*v);
+    }
+  }
+  for (const auto& key : perturbation_options()) {
+    if (auto v = args.get(key)) {
+      ingest_args.push_back("--" + key);
+      ingest_args.push_back(*v);
+    }
+  }
+  if (args.flag("loop")) ingest_args.push_back("--loop");
+  auto ingest = std::make_unique<ChildProcess>(argv_for("mocap-ingest", ingest_args));
+  wait_ready(*ingest, "mocap-ingest");
+
+  Scorer scorer(model);
+  std::vector<double> latency;
+  std::uint64_t received = 0, labeled_frames_with_truth = 0;
+  const std::vector<Vec3> no_removed;
+  auto last_progress = std::chrono::steady_clock::now();
+  auto last_frame = std::chrono::steady_clock::now();
+  const auto quiet_after = std::chrono::milliseconds(static_cast<long>(deadline_ms) + 1000);
+  bool interrupted = false;
+  for (;;) {
+    if (net::StopSignal::requested()) {
+      interrupted = true;
+      break;
+    }
+    const client::Frame* f = sub.next(std::chrono::milliseconds(100));
+    const auto now = std::chrono::steady_clock::now();
+    if (f) {
+      last_frame = now;
+      ++received;
+      latency.push_back(f->latency_us());
+      if (!f->message.truth.empty()) {
+        ++labeled_frames_with_truth;
+        scorer.add(f->labeling(), f->message.truth, no_removed, f->message.header.search_us);
+      }
+    }
+    const bool ingest_done = !ingest->running() || ingest->wait(std::chrono::milliseconds(0));
+    if (ingest_done && now - last_frame > quiet_after) break;
+    if (!quiet && (now - last_progress > std::chrono::seconds(1) || (ingest_done && !f))) {
+      const EvalResult& r = scorer.partial();
+      std::fprintf(
+          stderr, "\r  frames %llu  accuracy %.4f  wrong_rate %.5f  latency p50 %.0f us ",
+          static_cast<unsigned long long>(received), r.accuracy(), r.wrong_rate(),
+          percentile(std::vector<double>(
+                         latency.end() - std::min<std::ptrdiff_t>(
+                                             static_cast<std::ptrdiff_t>(latency.size()), 2000),
+                         latency.end()),
+                     0.5));
+      std::fflush(stderr);
+      last_progress = now;
+    }
+  }
+  if (!quiet) std::fprintf(stderr, "\n");
+  // Stop from the source down, so that every process prints its counters.
+  ingest->stop();
+  for (auto& s : searcher_procs) s->signal(SIGTERM);
+  for (auto& s : searcher_procs) s->stop();
+  selector->stop();
+
+  const nlohmann::json ingest_summary = summary_of(*ingest);
+  const nlohmann::json selector_summary = summary_of(*selector);
+  const std::uint64_t offered = ingest_summary.value("sent", std::uint64_t{0});
+  const EvalResult r = scorer.finish();
+  nlohmann::json s = {
+      {"frames_offered", offered},
+      {"frames_published", selector_summary.value("published", std::uint64_t{0})},
+      {"frames_received", received},
+      {"frames_lost", offered > received ? offered - received : 0},
+      {"frames_complete", selector_summary.value("complete", std::uint64_t{0})},
+      {"frames_partial", selector_summary.value("partial", std::uint64_t{0})},
+      {"frames_scored", labeled_frames_with_truth},
+      {"accuracy", r.accuracy()},
+      {"wrong_rate", r.wrong_rate()},
+      {"visible", r.visible},
+      {"correct", r.correct},
+      {"wrong", r.wrong},
+      {"latency_us_p50", percentile(latency, 0.5)},
+      {"latency_us_p99", percentile(latency, 0.99)},
+      {"latency_us_max", latency.empty() ? 0.0 : *std::max_element(latency.begin(), latency.end())},
+      {"searcher_processes", searchers},
+      {"subscriber_gaps", sub.stats().gaps},
+      {"interrupted", interrupted},
+  };
+  nlohmann::json processes = nlohmann::json::array();
+  processes.push_back(ingest_summary);
+  for (auto& p : searcher_procs) processes.push_back(summary_of(*p));
+  processes.push_back(selector_summary);
+  s["processes"] = processes;
+  if (args.flag("json")) {
+    out << s.dump() << "\n";
+  } else {
+    char line[512];
+    std::snprintf(line, sizeof line,
+                  "frames offered %llu, published %llu, received %llu, lost %llu (complete %llu, "
+                  "partial %llu)\n"
+                  "accuracy %.4f  wrong_rate %.5f  (%llu visible markers scored)\n"
+                  "latency capture -> subscriber: p50 %.0f us  p99 %.0f us  max %.0f us\n",
+                  static_cast<unsigned long long>(offered),
+                  static_cast<unsigned long long>(s["frames_published"].get<std::uint64_t>()),
+                  static_cast<unsigned long long>(received),
+                  static_cast<unsigned long long>(s["frames_lost"].get<std::uint64_t>()),
+                  static_cast<unsigned long long>(s["frames_complete"].get<std::uint64_t>()),
+                  static_cast<unsigned long long>(s["frames_partial"].get<std::uint64_t>()),
+                  r.accuracy(), r.wrong_rate(), static_cast<unsigned long long>(r.visible),
+                  s["latency_us_p50"].get<double>(), s["latency_us_p99"].get<double>(),
+                  s["latency_us_max"].get<double>());
+    out << line;
+  }
+  return interrupted ? 130 : 0;
+}
+
+}  // namespace mocap::tool

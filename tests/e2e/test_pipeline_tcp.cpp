@@ -1,0 +1,249 @@
+#include <doctest/doctest.h>
+
+#include <unistd.h>
+
+#include <csignal>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "commands.hpp"
+#include "mocap/calibrate.hpp"
+#include "mocap/client.hpp"
+#include "mocap/net.hpp"
+#include "mocap/process.hpp"
+
+// The distributed pipeline as users run it: every service a real process, TCP on loopback, ports
+// chosen free, readiness from the services' own "ready" lines (never a sleep).
+
+using namespace mocap;
+namespace fs = std::filesystem;
+using std::chrono::milliseconds;
+using std::chrono::seconds;
+
+namespace {
+
+std::string bin(const char* program) { return std::string(MOCAP_BIN_DIR) + "/" + program; }
+std::string data(const char* f) { return std::string(MOCAP_DATA_DIR) + "/" + f; }
+
+struct TempDir {
+  fs::path path;
+  TempDir() {
+    char tmpl[] = "/tmp/mocap-e2e-XXXXXX";
+    path = ::mkdtemp(tmpl);
+  }
+  ~TempDir() { fs::remove_all(path); }
+  std::string file(const char* name) const { return (path / name).string(); }
+};
+
+/// The endpoints of one pipeline, on free loopback ports.
+struct Endpoints {
+  std::string clouds = "tcp://127.0.0.1:" + std::to_string(net::free_tcp_port());
+  std::string candidates = "tcp://127.0.0.1:" + std::to_string(net::free_tcp_port());
+  std::string frames = "tcp://127.0.0.1:" + std::to_string(net::free_tcp_port());
+
+  std::vector<std::string> args(const char* program, const std::string& model,
+                                std::vector<std::string> extra) const {
+    std::vector<std::string> a = {
+        bin(program), "--clouds-bind",     clouds,     "--clouds-connect",
+        clouds,       "--candidates-bind", candidates, "--candidates-connect",
+        candidates,   "--frames-bind",     frames,     "--frames-connect",
+        frames,       "--model",           model};
+    a.insert(a.end(), extra.begin(), extra.end());
+    return a;
+  }
+};
+
+nlohmann::json event(ChildProcess& p, const std::string& name, milliseconds timeout) {
+  const auto end = std::chrono::steady_clock::now() + timeout;
+  while (std::chrono::steady_clock::now() < end) {
+    auto line = p.read_line(milliseconds(200));
+    if (!line) continue;
+    auto j = nlohmann::json::parse(*line, nullptr, false);
+    if (j.is_object() && j.value("event", "") == name) return j;
+  }
+  return nullptr;
+}
+
+nlohmann::json last_event(const ChildProcess& p, const std::string& name) {
+  for (auto it = p.lines().rbegin(); it != p.lines().rend(); ++it) {
+    auto j = nlohmann::json::parse(*it, nullptr, false);
+    if (j.is_object() && j.value("event", "") == name) return j;
+  }
+  return nullptr;
+}
+
+std::string hamner_model(const TempDir& dir) {
+  std::vector<CalibrationInput> inputs;
+  inputs.push_back({"static", read_trial(data("hamner_static.trc"))});
+  inputs.push_back({"running", slice(read_trial(data("hamner_running.trc")), {0, 119})});
+  const Model model =
+      calibrate(load_parts(std::string(MOCAP_MODELS_DIR) + "/hamner41.parts.json"), inputs);
+  const std::string path = dir.file("hamner.model.json");
+  save_model(path, model);
+  return path;
+}
+
+std::vector<nlohmann::json> read_jsonl(const std::string& path) {
+  std::ifstream in(path);
+  std::vector<nlohmann::json> out;
+  for (std::string line; std::getline(in, line);) out.push_back(nlohmann::json::parse(line));
+  return out;
+}
+
+/// Labels, statuses, point indices and unlabeled points equal; positions equal to 1e-6 mm.
+void check_same_labels(const nlohmann::json& got, const nlohmann::json& want) {
+  REQUIRE(got["markers"].size() == want["markers"].size());
+  for (std::size_t m = 0; m < want["markers"].size(); ++m) {
+    const auto& g = got["markers"][m];
+    const auto& w = want["markers"][m];
+    CHECK(g["label"] == w["label"]);
+    CHECK(g["status"] == w["status"]);
+    CHECK(g["point"] == w["point"]);
+    if (w["position"].is_null()) {
+      CHECK(g["position"].is_null());
+    } else {
+      for (int k = 0; k < 3; ++k) {
+        CHECK(g["position"][k].get<double>() ==
+              doctest::Approx(w["position"][k].get<double>()).epsilon(1e-9));
+      }
+    }
+  }
+  CHECK(got["unlabeled"] == want["unlabeled"]);
+  for (std::size_t p = 0; p < want["parts"].size(); ++p) {
+    CHECK(got["parts"][p]["found"] == want["parts"][p]["found"]);
+  }
+}
+
+}  // namespace
+
+TEST_CASE("hamner replayed through eleven-plus searcher processes is labeled as mocap label does") {
+  TempDir dir;
+  const std::string model_path = hamner_model(dir);
+  const Model model = load_model(model_path);
+  const std::size_t frames = read_trial(data("hamner_running.trc")).frame_count();
+
+  // What the offline tool gives on the same shuffled input (same seed).
+  const std::string expected = dir.file("expected.jsonl");
+  {
+    const std::string input = data("hamner_running.trc");
+    const char* argv[] = {"mocap",   "label",       "--model", model_path.c_str(),
+                          "--input", input.c_str(), "-o",      expected.c_str()};
+    std::ostringstream out, err;
+    REQUIRE(tool::run(8, argv, out, err) == 0);
+  }
+
+  const Endpoints ep;
+  // A deadline long enough that no part is ever late on a loaded CI machine.
+  ChildProcess selector(ep.args("mocap-selector", model_path, {"--deadline-ms", "5000"}));
+  REQUIRE(!event(selector, "ready", seconds(10)).is_null());
+  const std::string recorded = dir.file("recorded.jsonl");
+  ChildProcess sub(ep.args("mocap-sub", model_path,
+                           {"--record", recorded, "--count", std::to_string(frames), "--quiet"}));
+  REQUIRE(!event(sub, "ready", seconds(10)).is_null());
+  std::vector<std::unique_ptr<ChildProcess>> searchers;
+  for (const auto& part : model.parts) {
+    searchers.push_back(std::make_unique<ChildProcess>(
+        ep.args("mocap-searcher", model_path, {"--part", part.name})));
+  }
+  for (auto& s : searchers) REQUIRE(!event(*s, "ready", seconds(10)).is_null());
+  // Searchers and the selector subscribe to the clouds; the subscriber to the selector, which
+  // has been up since before it started.
+  ChildProcess ingest(ep.args("mocap-ingest", model_path,
+                              {"--replay", data("hamner_running.trc"), "--rate", "240",
+                               "--wait-subscribers", std::to_string(searchers.size() + 1)}));
+  REQUIRE(!event(ingest, "ready", seconds(10)).is_null());
+
+  REQUIRE(ingest.wait(seconds(60)) == 0);
+  REQUIRE(sub.wait(seconds(60)) == 0);
+  CHECK(selector.stop() == 0);
+  for (auto& s : searchers) CHECK(s->stop() == 0);
+
+  const auto got = read_jsonl(recorded);
+  const auto want = read_jsonl(expected);
+  REQUIRE(got.size() == frames);
+  REQUIRE(want.size() == frames);
+  for (std::size_t f = 0; f < frames; ++f) {
+    INFO("frame " << f);
+    CHECK(got[f]["frame"] == f);  // every frame once, in order
+    CHECK(got[f]["parts_missing"] == 0);
+    check_same_labels(got[f], want[f]);
+  }
+  const auto sel = last_event(selector, "summary");
+  REQUIRE(!sel.is_null());
+  CHECK(sel["published"] == frames);
+  CHECK(sel["complete"] == frames);
+  CHECK(sel["late_sets"] == 0);
+  CHECK(sel["invalid"] == 0);
+  const auto ing = last_event(ingest, "summary");
+  CHECK(ing["sent"] == frames);
+  for (auto& s : searchers) {
+    const auto sum = last_event(*s, "summary");
+    CHECK(sum["received"] == frames);
+    CHECK(sum["sent"] == frames);
+  }
+  CHECK(last_event(sub, "summary")["gaps"] == 0);
+}
+
+TEST_CASE("late joiners: searchers after the ingest, the subscriber before the selector") {
+  TempDir dir;
+  const std::string model_path = dir.file("synth.model.json");
+  {
+    const std::string out_file = dir.file("synth.trc");
+    const char* argv[] = {"mocap", "synth",          "--frames",    "10",
+                          "-o",    out_file.c_str(), "--model-out", model_path.c_str()};
+    std::ostringstream out, err;
+    REQUIRE(tool::run(8, argv, out, err) == 0);
+  }
+  const Model model = load_model(model_path);
+  const Endpoints ep;
+  ChildProcess ingest(ep.args("mocap-ingest", model_path, {"--synth", "--loop", "--rate", "240"}));
+  REQUIRE(!event(ingest, "ready", seconds(10)).is_null());
+  client::Subscriber sub(ep.frames);
+  std::vector<std::unique_ptr<ChildProcess>> searchers;
+  for (const char* parts : {"head,torso,pelvis,r_upper_arm,r_forearm,l_upper_arm",
+                            "l_forearm,r_thigh,r_shank,l_thigh,l_shank"}) {
+    searchers.push_back(
+        std::make_unique<ChildProcess>(ep.args("mocap-searcher", model_path, {"--part", parts})));
+  }
+  for (auto& s : searchers) REQUIRE(!event(*s, "ready", seconds(10)).is_null());
+  ChildProcess selector(ep.args("mocap-selector", model_path, {"--deadline-ms", "200"}));
+  REQUIRE(!event(selector, "ready", seconds(10)).is_null());
+
+  // Frames flow once everyone has joined; they must become complete and stay in order.
+  std::size_t complete_in_a_row = 0;
+  std::uint64_t last = 0;
+  bool have_last = false;
+  const auto end = std::chrono::steady_clock::now() + seconds(30);
+  while (complete_in_a_row < 100 && std::chrono::steady_clock::now() < end) {
+    const client::Frame* f = sub.next(milliseconds(500));
+    if (!f) continue;
+    if (have_last) CHECK(f->number() > last);
+    last = f->number();
+    have_last = true;
+    REQUIRE(f->model->markers == model.markers);
+    complete_in_a_row = f->message.parts_missing == 0 ? complete_in_a_row + 1 : 0;
+  }
+  CHECK(complete_in_a_row == 100);
+  CHECK(ingest.stop() == 0);
+  for (auto& s : searchers) CHECK(s->stop() == 0);
+  CHECK(selector.stop() == 0);
+}
+
+TEST_CASE("mocap run: the one-command pipeline on the built-in subject, lossless and accurate") {
+  const std::string mocap = bin("mocap");
+  ChildProcess run({mocap, "run", "--frames", "480", "--searchers", "3", "--deadline-ms", "2000",
+                    "--json", "--quiet"});
+  REQUIRE(run.wait(seconds(120)) == 0);
+  REQUIRE(!run.lines().empty());
+  const auto s = nlohmann::json::parse(run.lines().back());
+  CHECK(s["frames_offered"] == 480);
+  CHECK(s["frames_published"] == 480);
+  CHECK(s["frames_lost"] == 0);
+  CHECK(s["frames_complete"] == 480);
+  CHECK(s["accuracy"].get<double>() == 1.0);
+  CHECK(s["wrong_rate"].get<double>() == 0.0);
+  CHECK(s["latency_us_p50"].get<double>() > 0);
+}
