@@ -41,3 +41,16 @@ if(MOCAP_BUILD_TESTS)
 endif()
 
 install(DIRECTORY models/ DESTINATION ${CMAKE_INSTALL_DATADIR}/mocap/models)
+
+# The CMake package: find_package(mocap) gives mocap::schema, mocap::common, mocap::net and
+# mocap::client (each directory adds its targets to the export set mocapTargets).
+include(CMakePackageConfigHelpers)
+set(MOCAP_INSTALL_CMAKEDIR ${CMAKE_INSTALL_LIBDIR}/cmake/mocap)
+install(EXPORT mocapTargets NAMESPACE mocap:: DESTINATION ${MOCAP_INSTALL_CMAKEDIR})
+configure_package_config_file(cmake/mocapConfig.cmake.in ${PROJECT_BINARY_DIR}/mocapConfig.cmake
+                              INSTALL_DESTINATION ${MOCAP_INSTALL_CMAKEDIR})
+# Before 1.0 a minor version may change the API.
+write_basic_package_version_file(${PROJECT_BINARY_DIR}/mocapConfigVersion.cmake
+                                 COMPATIBILITY SameMinorVersion)
+install(FILES ${PROJECT_BINARY_DIR}/mocapConfig.cmake ${PROJECT_BINARY_DIR}/mocapConfigVersion.cmake
+        DESTINATION ${MOCAP_INSTALL_CMAKEDIR})

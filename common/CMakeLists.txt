@@ -23,12 +23,23 @@ add_library(mocap::common ALIAS mocap_common)
 target_include_directories(mocap_common PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+# The headers use C++17 (std::optional, std::string_view): a usage requirement, so that consumers
+# of the installed package get it too.
+target_compile_features(mocap_common PUBLIC cxx_std_17)
+# mocap_warnings only while building here: the installed package must not hand our warning or
+# sanitizer flags to its consumers, and it need not be exported.
 target_link_libraries(mocap_common PUBLIC nlohmann_json::nlohmann_json mocap_schema
-                                   PRIVATE mocap_warnings)
-set_target_properties(mocap_common PROPERTIES POSITION_INDEPENDENT_CODE ON)
+                                   PRIVATE $<BUILD_INTERFACE:mocap_warnings>)
+set_target_properties(mocap_common PROPERTIES POSITION_INDEPENDENT_CODE ON EXPORT_NAME common)
 
 # Messaging and process helpers of the services (ZeroMQ lives here, never in mocap_common).
 add_library(mocap_net src/net.cpp src/process.cpp src/service.cpp)
 add_library(mocap::net ALIAS mocap_net)
-target_link_libraries(mocap_net PUBLIC mocap_common cppzmq PRIVATE mocap_warnings)
-set_target_properties(mocap_net PROPERTIES POSITION_INDEPENDENT_CODE ON)
+target_link_libraries(mocap_net PUBLIC mocap_common cppzmq
+                                PRIVATE $<BUILD_INTERFACE:mocap_warnings>)
+set_target_properties(mocap_net PROPERTIES POSITION_INDEPENDENT_CODE ON EXPORT_NAME net)
+
+install(TARGETS mocap_common mocap_net EXPORT mocapTargets
+        ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(DIRECTORY include/mocap DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}
+        FILES_MATCHING PATTERN "*.hpp")
