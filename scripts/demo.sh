@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# The main job on built-in data: installs what is missing, builds, writes the synthetic subject
-# and its model, then labels it frame by frame with live progress and prints the summary; then
-# does the same on the shipped Hamner running trial, calibrated as a lab would.
+# The main job on built-in data: installs what is missing, builds, then runs the whole pipeline
+# on this machine (ingest, one searcher process per part, selector, a scoring subscriber; ZeroMQ
+# over loopback) with live progress and a summary: first the built-in synthetic subject, then the
+# shipped Hamner running trial, calibrated as a lab would.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/deps.sh
@@ -10,12 +11,13 @@ mocap=build/bin/mocap
 out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 echo
-echo "== built-in subject: 48 markers on 11 parts, walking and turning, 20 % occluded, 5 ghosts"
-$mocap synth --frames 2400 --seed 7 -o "$out/synth.c3d" --model-out "$out/synth.model.json"
-$mocap eval --model "$out/synth.model.json" --trial "$out/synth.c3d" --occlude 0.2 --ghosts 5 \
-  --noise-mm 1 --seed 7 --progress
+echo "== pipeline, built-in subject: 48 markers on 11 parts, walking, 10 % occluded, 3 ghosts, 240 Hz, 20 s"
+$mocap run --duration 20 --occlude 0.1 --ghosts 3 --noise-mm 1 --seed 7
 echo
 echo "== Hamner running trial (OpenSim), calibrated on the static trial + the first 2 s"
 $mocap calibrate --trial data/hamner_static.trc --trial data/hamner_running.trc@0:119 \
   --parts models/hamner41.parts.json -o "$out/hamner.model.json"
-$mocap eval --model "$out/hamner.model.json" --trial data/hamner_running.trc --frames 120:599 --progress
+echo "-- offline, one thread (mocap eval):"
+$mocap eval --model "$out/hamner.model.json" --trial data/hamner_running.trc --progress
+echo "-- the same trial through the pipeline at 240 Hz (mocap run):"
+$mocap run --model "$out/hamner.model.json" --replay data/hamner_running.trc --rate 240

@@ -5,6 +5,7 @@ target_link_libraries(mocap_test_main PUBLIC doctest::doctest mocap::common)
 target_compile_definitions(mocap_test_main PUBLIC
   MOCAP_DATA_DIR="${PROJECT_SOURCE_DIR}/data"
   MOCAP_MODELS_DIR="${PROJECT_SOURCE_DIR}/models"
+  MOCAP_DEPLOY_DIR="${PROJECT_SOURCE_DIR}/deploy"
   MOCAP_TEST_DATA_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data")
 
 # mocap_add_test(<name> <source> [TIMEOUT seconds]): one doctest executable per unit, registered
@@ -24,5 +25,15 @@ file(GLOB unit_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/test_*.c
 foreach(src ${unit_tests})
   get_filename_component(name ${src} NAME_WE)
   mocap_add_test(${name} ${src})
+endforeach()
+
+# Integration tests: real processes on loopback, started by the test from build/bin.
+file(GLOB e2e_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/e2e/test_*.cpp)
+foreach(src ${e2e_tests})
+  get_filename_component(name ${src} NAME_WE)
+  mocap_add_test(${name} ${src} TIMEOUT 300)
+  target_compile_definitions(${name} PRIVATE MOCAP_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+  target_link_libraries(${name} PRIVATE mocap::net)
+  add_dependencies(${name} mocap mocap-ingest mocap-searcher mocap-selector mocap-sub)
 endforeach()
 add_subdirectory(install)

@@ -1,5 +1,6 @@
 #include "searcher.hpp"
 
+#include <iostream>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
@@ -25,6 +26,8 @@ set for every part it serves, empty when the part is not found. Run one per part
 for several parts on a host with few cores; the selector does not care which process sends what.
   --part NAMES        comma-separated part names of the model
   --all-parts         every part of the model
+  --list-parts        print the model's part names, one per line, and exit
+                      (deploy/start-searchers.sh starts one process per part with it)
 )";
 
 struct Counters {
@@ -56,9 +59,13 @@ std::vector<int> parts_to_serve(const Args& args, const Model& model) {
 }  // namespace
 
 int main(int argc, const char* const* argv) {
-  const net::ServiceSpec spec{kName, kUsage, {"part"}, {"all-parts"}};
+  const net::ServiceSpec spec{kName, kUsage, {"part"}, {"all-parts", "list-parts"}};
   return net::run_service(argc, argv, spec, [](const Args& args, const Config& config) {
     const Model model = net::load_service_model(config);
+    if (args.flag("list-parts")) {
+      for (const auto& part : model.parts) std::cout << part.name << "\n";
+      return 0;
+    }
     const std::vector<int> parts = parts_to_serve(args, model);
     const std::uint64_t model_id = wire::model_id(model);
     std::string names;

@@ -1,5 +1,6 @@
 #include "selector.hpp"
 
+#include <algorithm>
 #include <deque>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -269,8 +270,13 @@ void Selector::flush(Clock::time_point now) {
     Pending& p = *pending_.front();
     const bool overflow = pending_.size() > static_cast<std::size_t>(config_.max_pending);
     if (!p.have_cloud) {
-      // Sets of a frame whose cloud never came (lost upstream): give up at its deadline.
-      if (now < p.deadline && !overflow) break;
+      // Sets of a frame whose cloud has not come. Clouds arrive in order from one ingest, so
+      // once a later frame's cloud is here this one was lost upstream; otherwise wait (nothing
+      // later is held up) for a second at most.
+      const bool later_cloud =
+          std::any_of(pending_.begin() + 1, pending_.end(),
+                      [](const std::unique_ptr<Pending>& q) { return q->have_cloud; });
+      if (!later_cloud && now < p.arrived + std::chrono::seconds(1) && !overflow) break;
       ++counters_.orphans;
     } else if (p.answered_count == model_.parts.size() || now >= p.deadline || overflow) {
       if (overflow) ++counters_.overflow;

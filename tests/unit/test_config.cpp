@@ -1,0 +1,76 @@
+#include <doctest/doctest.h>
+
+#include <cstdio>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "mocap/config.hpp"
+#include "mocap/error.hpp"
+
+using namespace mocap;
+
+namespace {
+
+Args args_of(std::vector<std::string> words) {
+  std::vector<const char*> argv = {"prog"};
+  for (const auto& w : words) argv.push_back(w.c_str());
+  return Args(static_cast<int>(argv.size()), argv.data(), 1, config_flags(), {});
+}
+
+std::string write_temp(const std::string& text) {
+  char name[] = "/tmp/mocap-config-XXXXXX";
+  const int fd = mkstemp(name);
+  REQUIRE(fd >= 0);
+  std::FILE* f = fdopen(fd, "w");
+  std::fputs(text.c_str(), f);
+  std::fclose(f);
+  return name;
+}
+
+}  // namespace
+
+TEST_CASE("defaults, then the file, then flags") {
+  const std::string path = write_temp(R"({"deadline_ms": 7.5, "sndhwm": 10, "model": "m.json"})");
+  const Config c = load_config(args_of({"--config", path, "--sndhwm", "20"}));
+  CHECK(c.deadline_ms == 7.5);
+  CHECK(c.sockets.sndhwm == 20);
+  CHECK(c.model == "m.json");
+  CHECK(c.frames_bind == Config{}.frames_bind);
+  std::remove(path.c_str());
+}
+
+TEST_CASE("an unknown or mistyped key is an error naming the file and the key") {
+  const std::string path = write_temp(R"({"deadline": 5})");
+  try {
+    load_config(args_of({"--config", path}));
+    FAIL("no error");
+  } catch (const ConfigError& e) {
+    CHECK(std::string(e.what()).find(path) != std::string::npos);
+    CHECK(std::string(e.what()).find("\"deadline\"") != std::string::npos);
+  }
+  std::remove(path.c_str());
+  const std::string typed = write_temp(R"({"sndhwm": "many"})");
+  CHECK_THROWS_AS(load_config(args_of({"--config", typed})), ConfigError);
+  std::remove(typed.c_str());
+  const std::string range = write_temp(R"({"tcp_keepalive": 2})");
+  CHECK_THROWS_AS(load_config(args_of({"--config", range})), ConfigError);
+  std::remove(range.c_str());
+  CHECK_THROWS_AS(load_config(args_of({"--rcvhwm", "lots"})), UsageError);
+  CHECK_THROWS_AS(args_of({"--no-such-key", "1"}), UsageError);
+}
+
+TEST_CASE("the shipped example configs are valid and list every key") {
+  for (const char* name : {"mocap.json", "cluster-example.json"}) {
+    INFO(name);
+    const std::string path = std::string(MOCAP_DEPLOY_DIR) + "/config/" + name;
+    CHECK_NOTHROW(load_config(args_of({"--config", path})));
+  }
+  std::ifstream in(std::string(MOCAP_DEPLOY_DIR) + "/config/mocap.json");
+  const auto doc = nlohmann::json::parse(in);
+  const nlohmann::json defaults = to_json(Config{});
+  for (const auto& [key, value] : defaults.items()) {
+    INFO(key);
+    REQUIRE(doc.contains(key));
+    CHECK(doc[key] == value);
+  }
+}
