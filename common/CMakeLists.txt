@@ -9,6 +9,7 @@ add_library(mocap_common
   src/distance_table.cpp
   src/search.cpp
   src/select.cpp
+  src/adapt.cpp
   src/labeler.cpp
   src/perturb.cpp
   src/synth.cpp

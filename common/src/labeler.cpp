@@ -14,10 +14,18 @@ double micros_since(std::chrono::steady_clock::time_point t0) {
 }  // namespace
 
 Labeler::Labeler(Model model, LabelerOptions options)
-    : model_(std::move(model)), options_(options), table_length_(longest_seed_side(model_)) {
+    : model_(std::move(model)),
+      adapted_(model_),
+      options_(options),
+      table_length_(longest_seed_side(adapted_)) {
   sets_.resize(model_.parts.size());
   for (std::size_t p = 0; p < sets_.size(); ++p) sets_[p].part = static_cast<int>(p);
   for (auto& s : sets_) set_ptrs_.push_back(&s);
+}
+
+void Labeler::reset_adaptation() {
+  adapted_ = model_;
+  table_length_ = longest_seed_side(adapted_);
 }
 
 const Labeling& Labeler::label(const Vec3* points, std::size_t count) {
@@ -27,13 +35,16 @@ const Labeling& Labeler::label(const Vec3* points, std::size_t count) {
   const double table_us = micros_since(t0);
   t0 = std::chrono::steady_clock::now();
   for (std::size_t p = 0; p < sets_.size(); ++p) {
-    search_part(model_, static_cast<int>(p), cloud, table_, sets_[p], options_.search);
+    search_part(adapted_, static_cast<int>(p), cloud, table_, sets_[p], options_.search);
   }
   const double search_us = micros_since(t0);
   t0 = std::chrono::steady_clock::now();
   std::swap(current_, previous_);
-  select(model_, cloud, set_ptrs_, have_previous_ ? &previous_ : nullptr, current_, scratch_,
+  select(adapted_, cloud, set_ptrs_, have_previous_ ? &previous_ : nullptr, current_, scratch_,
          options_.select);
+  if (adapt_shapes(model_, adapted_, current_, set_ptrs_, options_.adapt) > 0) {
+    table_length_ = longest_seed_side(adapted_);
+  }
   current_.times = {table_us, search_us, micros_since(t0)};
   have_previous_ = true;
   return current_;

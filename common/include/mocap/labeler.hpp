@@ -2,6 +2,7 @@
 
 #include <vector>
 
+#include "mocap/adapt.hpp"
 #include "mocap/distance_table.hpp"
 #include "mocap/labeling.hpp"
 #include "mocap/model.hpp"
@@ -13,11 +14,14 @@ namespace mocap {
 struct LabelerOptions {
   SearchOptions search;
   SelectOptions select;
+  AdaptOptions adapt;
 };
 
 /// Labels frames one at a time in one thread: distance table, every part's search, selection.
 /// The same functions run split across processes in the distributed pipeline. Keeps the last
-/// frame's result only as a hint (see SelectOptions::use_hint); not thread-safe.
+/// frame's result only as a hint (see SelectOptions::use_hint), and a copy of the model whose
+/// shapes adapt to the subject (see AdaptOptions; the calibrated model stays as it is); not
+/// thread-safe.
 class Labeler {
  public:
   explicit Labeler(Model model, LabelerOptions options = {});
@@ -28,13 +32,19 @@ class Labeler {
     return label(points.data(), points.size());
   }
 
-  /// Forgets the previous frame (e.g. after a jump in the stream).
+  /// Forgets the previous frame (e.g. after a jump in the stream); the adapted shapes stay.
   void forget() { have_previous_ = false; }
+  /// Back to the calibrated shapes (e.g. for another subject).
+  void reset_adaptation();
 
+  /// The calibrated model, as given.
   const Model& model() const { return model_; }
+  /// The model the frames are labeled with: calibrated, shapes adapted to the subject.
+  const Model& adapted_model() const { return adapted_; }
 
  private:
   Model model_;
+  Model adapted_;
   LabelerOptions options_;
   double table_length_ = 0;
   DistanceTable table_;

@@ -1,0 +1,120 @@
+#include "mocap/adapt.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace mocap {
+
+namespace {
+
+std::size_t uz(int v) { return static_cast<std::size_t>(v); }
+
+// The fit must be tight: every marker within this share of its lookup radius.
+constexpr double kAcceptMisfit = 0.5;
+
+/// The candidate of `set` that the labeling used for part `p` with every marker observed, or
+/// nullptr.
+const Candidate* chosen_whole(const Model& model, const Labeling& labeling, std::size_t p,
+                              const CandidateSet& set) {
+  const Part& part = model.parts[p];
+  for (std::size_t s = 0; s < part.size(); ++s) {
+    if (labeling.markers[uz(part.markers[s])].status != MarkerStatus::observed) return nullptr;
+  }
+  for (std::size_t i = 0; i < set.size(); ++i) {
+    const Candidate& c = set[i];
+    if (c.observed != static_cast<int>(part.size())) continue;
+    bool same = true;
+    for (std::size_t s = 0; s < part.size() && same; ++s) {
+      same = c.points[s] == labeling.markers[uz(part.markers[s])].point;
+    }
+    if (same) return &set[i];
+  }
+  return nullptr;
+}
+
+/// Does `other` read any point differently from `chosen` (another marker, or another point)?
+bool conflicts(const Candidate& chosen, const Candidate& other) {
+  for (std::size_t s = 0; s < other.points.size(); ++s) {
+    if (other.points[s] >= 0 && other.points[s] != chosen.points[s]) return true;
+  }
+  return false;
+}
+
+bool qualifies(const Part& part, const Candidate& chosen, const CandidateSet& set, double margin) {
+  for (std::size_t s = 0; s < part.size(); ++s) {
+    if (slot_misfit(part, chosen, s) > kAcceptMisfit) return false;
+  }
+  for (std::size_t i = 0; i < set.size(); ++i) {
+    const Candidate& other = set[i];
+    if (&other != &chosen && conflicts(chosen, other) && other.score > chosen.score - margin) {
+      return false;
+    }
+  }
+  return true;
+}
+
+/// Moves the adapted part towards the observed shape, then back inside its bounds.
+void learn(const Part& calibrated, Part& adapted, const Candidate& c, const AdaptOptions& o) {
+  const std::size_t n = adapted.size();
+  // Template: the observed points in the part's frame, blended in. The pose is the least-squares
+  // fit of the adapted template, so the blend keeps its centroid and, to first order, its
+  // orientation: it stays in the calibrated template's frame, where link exemplars live.
+  const Mat3 back = c.pose.rotation.transposed();
+  for (std::size_t s = 0; s < n; ++s) {
+    const Vec3 local = back * (c.positions[s] - c.pose.translation);
+    const Vec3 at = adapted.shape[s] + (local - adapted.shape[s]) * o.rate;
+    const Vec3 shift = at - calibrated.shape[s];
+    const double limit = o.bound * calibrated.radius[s], d = norm(shift);
+    adapted.shape[s] = d > limit ? calibrated.shape[s] + shift * (limit / d) : at;
+    // Looked up around the adapted place, a marker is still found wherever calibration put it.
+    adapted.radius[s] = calibrated.radius[s] + std::min(d, limit);
+  }
+  // Distances (what the seeds and the two-marker placements test) and the run-time exemplar,
+  // which starts as the first shape learnt from and then tracks the shapes seen.
+  const bool first = adapted.shape_exemplars.size() == calibrated.shape_exemplars.size();
+  if (first) {
+    adapted.shape_exemplars.insert(adapted.shape_exemplars.begin(),
+                                   std::vector<float>(n * (n - 1) / 2));
+  }
+  std::vector<float>& exemplar = adapted.shape_exemplars.front();
+  for (std::size_t i = 0; i < n; ++i) {
+    for (std::size_t j = i + 1; j < n; ++j) {
+      const double seen = distance(c.positions[i], c.positions[j]);
+      const double cal = calibrated.distance[i * n + j];
+      const double limit = o.bound * calibrated.tolerance[i * n + j];
+      // The run-time exemplar holds the tracked distance.
+      float& kept = exemplar[adapted.pair_index(i, j)];
+      const double track =
+          std::clamp(first ? seen : kept + (seen - kept) * o.rate, cal - limit, cal + limit);
+      kept = static_cast<float>(track);
+      // The accepted range spans both the calibrated one and one around the adapted distance.
+      const double tol = calibrated.tolerance[i * n + j];
+      const double lo = std::min(cal, track) - tol, hi = std::max(cal, track) + tol;
+      adapted.distance[i * n + j] = adapted.distance[j * n + i] = 0.5 * (lo + hi);
+      adapted.tolerance[i * n + j] = adapted.tolerance[j * n + i] = 0.5 * (hi - lo);
+    }
+  }
+}
+
+}  // namespace
+
+int adapt_shapes(const Model& calibrated, Model& adapted, const Labeling& labeling,
+                 const std::vector<const CandidateSet*>& sets, const AdaptOptions& options) {
+  if (!options.enabled || labeling.markers.size() != adapted.marker_count()) return 0;
+  int learnt = 0;
+  for (std::size_t p = 0; p < adapted.parts.size(); ++p) {
+    Part& part = adapted.parts[p];
+    const PartPlacement& placement = labeling.parts[p];
+    if (!part.rigid() || !sets[p] || !placement.found || placement.from_hint) continue;
+    // Three markers fit any triangle near the template: only a part with more than three, all
+    // seen, has markers that check the others, so that a wrong reading rarely qualifies.
+    if (part.size() <= 3) continue;
+    const Candidate* chosen = chosen_whole(adapted, labeling, p, *sets[p]);
+    if (!chosen || !qualifies(part, *chosen, *sets[p], options.margin)) continue;
+    learn(calibrated.parts[p], part, *chosen, options);
+    ++learnt;
+  }
+  return learnt;
+}
+
+}  // namespace mocap
