@@ -42,6 +42,7 @@ const Labeling& Labeler::label(const Vec3* points, std::size_t count) {
   std::swap(current_, previous_);
   select(adapted_, cloud, set_ptrs_, have_previous_ ? &previous_ : nullptr, current_, scratch_,
          options_.select);
+  // Adaptation is timed with the selection.
   if (adapt_shapes(model_, adapted_, current_, set_ptrs_, options_.adapt) > 0) {
     table_length_ = longest_seed_side(adapted_);
   }

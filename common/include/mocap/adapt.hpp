@@ -12,6 +12,8 @@ namespace mocap {
 /// shortens as the arm rises). Only a frame that places a part on all its markers, tightly, and
 /// ahead of every other reading of those points by a wide margin is learnt from, and then only a
 /// little; the adapted shape is a separate copy, kept within a bound of the calibrated one.
+/// Parts of three markers stay as calibrated: any triangle near the template fits them, so no
+/// marker checks the reading.
 struct AdaptOptions {
   bool enabled = true;
   double rate = 0.1;    ///< share of one accepted frame in the adapted shape
