@@ -184,6 +184,18 @@ int free_tcp_port() {
   return ntohs(a.sin_port);
 }
 
+LoopbackEndpoints LoopbackEndpoints::pick() {
+  auto any = [] { return "tcp://127.0.0.1:" + std::to_string(free_tcp_port()); };
+  return {any(), any(), any(), any()};
+}
+
+std::vector<std::string> LoopbackEndpoints::flags() const {
+  return {"--clouds-bind",     clouds,     "--clouds-connect",     clouds,
+          "--candidates-bind", candidates, "--candidates-connect", candidates,
+          "--frames-bind",     frames,     "--frames-connect",     frames,
+          "--updates-bind",    updates,    "--updates-connect",    updates};
+}
+
 std::uint64_t random_id() {
   std::random_device rd;
   return (static_cast<std::uint64_t>(rd()) << 32) ^ rd() ^ static_cast<std::uint64_t>(::getpid()) ^

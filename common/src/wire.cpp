@@ -195,6 +195,34 @@ Encoder::Bytes Encoder::model(const Model& model, std::uint64_t id) {
                 fb::CreateModelDescription(fbb_, id, markers, parts_vec).Union());
 }
 
+Encoder::Bytes Encoder::shapes(std::uint64_t model_id, std::uint64_t stream,
+                               const ShapeSnapshot& snapshot) {
+  fbb_.Clear();
+  std::vector<flatbuffers::Offset<fb::PartShape>> parts;
+  for (const auto& ps : snapshot.parts) {
+    fb::Vec3* pts = nullptr;
+    const auto shape = fbb_.CreateUninitializedVectorOfStructs(ps.shape.size(), &pts);
+    for (std::size_t i = 0; i < ps.shape.size(); ++i) pts[i] = to_fb(ps.shape[i]);
+    const auto radius = fbb_.CreateVector(ps.radius);
+    const auto dist = fbb_.CreateVector(ps.distance);
+    const auto tol = fbb_.CreateVector(ps.tolerance);
+    flatbuffers::Offset<flatbuffers::Vector<float>> exemplar;
+    if (!ps.exemplar.empty()) exemplar = fbb_.CreateVector(ps.exemplar);
+    fb::PartShapeBuilder b(fbb_);
+    b.add_part(static_cast<std::uint16_t>(ps.part));
+    b.add_shape(shape);
+    b.add_radius(radius);
+    b.add_distance(dist);
+    b.add_tolerance(tol);
+    if (!ps.exemplar.empty()) b.add_exemplar(exemplar);
+    parts.push_back(b.Finish());
+  }
+  const auto parts_vec = fbb_.CreateVector(parts);
+  return finish(
+      fb::Body::ShapeUpdate,
+      fb::CreateShapeUpdate(fbb_, model_id, stream, snapshot.effective_frame, parts_vec).Union());
+}
+
 Received open(const void* data, std::size_t size) {
   Received r;
   const auto* bytes = static_cast<const std::uint8_t*>(data);
@@ -355,6 +383,48 @@ Rejection read_frame(const fb::LabeledFrame& in, const ModelInfo& model, FrameMe
   out.labeling.times = {0, h.search_us, h.select_us};
   out.parts_missing = in.parts_missing();
   assign(out.truth, in.truth());
+  return Rejection::none;
+}
+
+Rejection read_shapes(const fb::ShapeUpdate& in, const Model& model, ShapeSnapshot& out,
+                      std::string& detail) {
+  out.effective_frame = in.effective_frame();
+  out.parts.clear();
+  if (!in.parts()) return Rejection::none;
+  auto all_finite = [](const auto* v) {
+    if (!v) return true;
+    for (auto x : *v) {
+      if (!std::isfinite(x)) return false;
+    }
+    return true;
+  };
+  for (const fb::PartShape* ps : *in.parts()) {
+    if (ps->part() >= model.parts.size()) {
+      return bad(detail, "shape update for unknown part " + std::to_string(ps->part()));
+    }
+    const Part& part = model.parts[ps->part()];
+    const std::size_t n = part.size();
+    const std::size_t ne = length(ps->exemplar());
+    if (length(ps->shape()) != n || length(ps->radius()) != n || length(ps->distance()) != n * n ||
+        length(ps->tolerance()) != n * n || (ne != 0 && ne != n * (n - 1) / 2)) {
+      return bad(detail, "shape update of part " + part.name + " has the wrong sizes");
+    }
+    if (!all_finite(ps->radius()) || !all_finite(ps->distance()) || !all_finite(ps->tolerance()) ||
+        !all_finite(ps->exemplar())) {
+      return bad(detail, "shape update of part " + part.name + " is not finite");
+    }
+    ShapeSnapshot::PartShape shape;
+    shape.part = ps->part();
+    for (const fb::Vec3* v : *ps->shape()) {
+      if (!finite(*v)) return bad(detail, "shape update of part " + part.name + " is not finite");
+      shape.shape.push_back(from_fb(*v));
+    }
+    assign(shape.radius, ps->radius());
+    assign(shape.distance, ps->distance());
+    assign(shape.tolerance, ps->tolerance());
+    assign(shape.exemplar, ps->exemplar());
+    out.parts.push_back(std::move(shape));
+  }
   return Rejection::none;
 }
 

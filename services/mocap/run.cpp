@@ -81,13 +81,9 @@ int run_command(const Args& args, std::ostream& out) {
   const bool quiet = args.flag("quiet");
   const std::string bin = executable_dir();
 
-  const std::string clouds = "tcp://127.0.0.1:" + std::to_string(net::free_tcp_port());
-  const std::string candidates = "tcp://127.0.0.1:" + std::to_string(net::free_tcp_port());
-  const std::string frames = "tcp://127.0.0.1:" + std::to_string(net::free_tcp_port());
-  std::vector<std::string> common = {
-      "--clouds-bind",     clouds,     "--clouds-connect",     clouds,
-      "--candidates-bind", candidates, "--candidates-connect", candidates,
-      "--frames-bind",     frames,     "--frames-connect",     frames};
+  const net::LoopbackEndpoints endpoints = net::LoopbackEndpoints::pick();
+  const std::string& frames = endpoints.frames;
+  std::vector<std::string> common = endpoints.flags();
   if (!config.model.empty()) {
     common.push_back("--model");
     common.push_back(config.model);

@@ -4,6 +4,7 @@
 #include <nlohmann/json.hpp>
 #include <sstream>
 
+#include "mocap/adapt.hpp"
 #include "mocap/distance_table.hpp"
 #include "mocap/error.hpp"
 #include "mocap/net.hpp"
@@ -32,6 +33,7 @@ for several parts on a host with few cores; the selector does not care which pro
 
 struct Counters {
   std::uint64_t received = 0, sent = 0, invalid = 0, dropped = 0, gaps = 0;
+  std::uint64_t shape_updates = 0, late_updates = 0;
   double compute_us_total = 0;
 };
 
@@ -76,6 +78,11 @@ int main(int argc, const char* const* argv) {
     zmq::socket_t sub = net::open_socket(ctx, zmq::socket_type::sub, config.sockets);
     sub.set(zmq::sockopt::subscribe, "");
     sub.connect(config.clouds_connect);
+    // The selector's adapted shapes, so that every searcher searches with the model it selects
+    // with (see Adaptation).
+    zmq::socket_t updates = net::open_socket(ctx, zmq::socket_type::sub, config.sockets);
+    updates.set(zmq::sockopt::subscribe, "");
+    updates.connect(config.updates_connect);
     zmq::socket_t push = net::open_socket(ctx, zmq::socket_type::push, config.sockets);
     const bool connected = net::connect_and_wait(ctx, push, config.candidates_connect,
                                                  std::chrono::milliseconds(2000));
@@ -89,7 +96,10 @@ int main(int argc, const char* const* argv) {
 
     // The table covers the longest seed side of the whole model, so that every searcher sees
     // exactly the table the single-process Labeler builds.
-    const double table_length = longest_seed_side(model);
+    double table_length = longest_seed_side(model);
+    Adaptation adaptation(model, AdaptOptions{});
+    ShapeSnapshot snapshot;
+    std::uint64_t stream = 0, last_frame = 0;
     DistanceTable table;
     std::vector<CandidateSet> sets(parts.size());
     std::vector<const CandidateSet*> set_ptrs;
@@ -102,10 +112,32 @@ int main(int argc, const char* const* argv) {
     Counters counters;
     net::SequenceTracker sequences;
     net::BurstLog invalid(kName, "invalid_cloud"), dropped(kName, "send_dropped");
-    net::Poller poller({&sub});
+    net::Poller poller({&sub, &updates});
     zmq::message_t msg;
     std::string detail;
+    auto on_update = [&](zmq::message_t& m) {
+      const wire::Received r = wire::open(m.data(), m.size());
+      if (r.rejection != wire::Rejection::none || r.type() != fb::Body::ShapeUpdate) {
+        ++counters.invalid;
+        invalid.hit("shape update: " + (r.detail.empty() ? "not a ShapeUpdate" : r.detail));
+        return;
+      }
+      const fb::ShapeUpdate& u = *r.envelope->body_as_ShapeUpdate();
+      if (u.model_id() != model_id || u.stream() != stream) return;  // another model or run
+      if (wire::read_shapes(u, model, snapshot, detail) != wire::Rejection::none) {
+        ++counters.invalid;
+        invalid.hit("shape update: " + detail);
+        return;
+      }
+      ++counters.shape_updates;
+      if (snapshot.effective_frame <= last_frame) ++counters.late_updates;
+      adaptation.schedule(snapshot);
+    };
     while (poller.wait(std::chrono::milliseconds(1000))) {
+      // Updates first: one due for the next cloud must be in place before it is searched.
+      if (poller.readable(1)) {
+        while (updates.recv(msg, zmq::recv_flags::dontwait)) on_update(msg);
+      }
       if (!poller.readable(0)) continue;
       while (sub.recv(msg, zmq::recv_flags::dontwait)) {
         const std::int64_t received_ns = net::now_ns();
@@ -127,10 +159,17 @@ int main(int argc, const char* const* argv) {
           continue;
         }
         counters.gaps += sequences.seen(r.origin().sender, r.origin().sequence);
+        if (cloud.stream != stream) {
+          stream = cloud.stream;  // a new run of the source: back to the calibrated shapes
+          adaptation.reset();
+        }
+        last_frame = cloud.frame;
+        const Model& active = adaptation.model_for(cloud.frame);
+        if (adaptation.changed()) table_length = longest_seed_side(active);
         const auto t0 = std::chrono::steady_clock::now();
         const Cloud c{cloud.points.data(), cloud.points.size()};
         table.build(c.points, c.size, table_length);
-        for (auto& set : sets) search_part(model, set.part, c, table, set);
+        for (auto& set : sets) search_part(active, set.part, c, table, set);
         const float compute_us =
             std::chrono::duration<float, std::micro>(std::chrono::steady_clock::now() - t0).count();
         counters.compute_us_total += compute_us;
@@ -157,9 +196,12 @@ int main(int argc, const char* const* argv) {
          {"invalid", counters.invalid},
          {"dropped", counters.dropped},
          {"gaps", counters.gaps},
+         {"shape_updates", counters.shape_updates},
+         {"late_updates", counters.late_updates},
          {"compute_us_mean",
           counters.received ? counters.compute_us_total / double(counters.received) : 0}});
     sub.close();
+    updates.close();
     push.close();
     ctx.shutdown();
     return 0;

@@ -31,7 +31,7 @@ struct Counters {
   std::uint64_t clouds = 0, batches = 0, published = 0, complete = 0, partial = 0;
   std::uint64_t late_sets = 0, late_clouds = 0, invalid = 0, wrong_model = 0, orphans = 0;
   std::uint64_t overflow = 0, cloud_gaps = 0, batch_gaps = 0, stream_changes = 0;
-  std::uint64_t send_failed = 0;
+  std::uint64_t send_failed = 0, shape_updates = 0;
 };
 
 /// One frame waiting for its candidate sets.
@@ -68,8 +68,10 @@ class Selector {
       : config_(config),
         model_(std::move(model)),
         model_id_(wire::model_id(model_)),
+        adaptation_(model_, AdaptOptions{}),
         deadline_(std::chrono::microseconds(static_cast<long>(config.deadline_ms * 1000))),
         enc_(net::random_id()),
+        updates_enc_(net::random_id()),
         invalid_log_(kName, "invalid_message"),
         late_log_(kName, "late_set"),
         model_log_(kName, "wrong_model") {
@@ -95,8 +97,11 @@ class Selector {
   Config config_;
   Model model_;
   std::uint64_t model_id_;
+  Adaptation adaptation_;  ///< learns here; its snapshots go to the searchers
+  zmq::socket_t* updates_ = nullptr;
   Clock::duration deadline_;
   wire::Encoder enc_;
+  wire::Encoder updates_enc_;  ///< its own numbering: sequences count per socket
   zmq::socket_t* pub_ = nullptr;
   std::deque<std::unique_ptr<Pending>> pending_;  ///< by frame number, oldest first
   std::vector<std::unique_ptr<Pending>> free_;
@@ -161,6 +166,7 @@ void Selector::on_cloud(zmq::message_t& msg) {
     have_stream_ = true;
     have_published_ = false;
     have_previous_ = false;
+    adaptation_.reset();
     adopt_unknown_stream_ = true;
   }
   if (is_late(in.frame())) {
@@ -295,7 +301,8 @@ void Selector::publish(Pending& p) {
   const Cloud cloud{p.cloud.points.data(), p.cloud.points.size()};
   const auto t0 = Clock::now();
   std::swap(current_, previous_);
-  select(model_, cloud, set_ptrs_, have_previous_ ? &previous_ : nullptr, current_, scratch_);
+  const Model& active = adaptation_.model_for(p.frame);
+  select(active, cloud, set_ptrs_, have_previous_ ? &previous_ : nullptr, current_, scratch_);
   have_previous_ = true;
   const auto t1 = Clock::now();
   const bool complete = p.answered_count == model_.parts.size();
@@ -319,6 +326,11 @@ void Selector::publish(Pending& p) {
   }
   ++counters_.published;
   ++(complete ? counters_.complete : counters_.partial);
+  if (const ShapeSnapshot* snapshot = adaptation_.learn(p.frame, current_, set_ptrs_)) {
+    const auto update = updates_enc_.shapes(model_id_, stream_, *snapshot);
+    updates_->send(zmq::const_buffer(update.data, update.size), zmq::send_flags::dontwait);
+    ++counters_.shape_updates;
+  }
   last_published_ = p.frame;
   have_published_ = true;
 }
@@ -346,7 +358,8 @@ nlohmann::json Selector::summary() const {
           {"cloud_gaps", c.cloud_gaps},
           {"batch_gaps", c.batch_gaps},
           {"stream_changes", c.stream_changes},
-          {"send_failed", c.send_failed}};
+          {"send_failed", c.send_failed},
+          {"shape_updates", c.shape_updates}};
 }
 
 int Selector::run() {
@@ -358,17 +371,22 @@ int Selector::run() {
   pub.set(zmq::sockopt::xpub_verbose, 1);
   pub.bind(config_.frames_bind);
   pub_ = &pub;
+  zmq::socket_t updates = net::open_socket(ctx, zmq::socket_type::pub, config_.sockets);
+  updates.bind(config_.updates_bind);
+  updates_ = &updates;
   zmq::socket_t sub = net::open_socket(ctx, zmq::socket_type::sub, config_.sockets);
   sub.set(zmq::sockopt::subscribe, "");
   sub.connect(config_.clouds_connect);
   net::log(kName, "bound",
            {{"candidates", net::bound_endpoint(pull)},
             {"frames", net::bound_endpoint(pub)},
+            {"updates", net::bound_endpoint(updates)},
             {"clouds", config_.clouds_connect},
             {"deadline_ms", std::to_string(config_.deadline_ms)}});
   net::print_event("ready", {{"service", kName},
                              {"candidates", net::bound_endpoint(pull)},
-                             {"frames", net::bound_endpoint(pub)}});
+                             {"frames", net::bound_endpoint(pub)},
+                             {"updates", net::bound_endpoint(updates)}});
   net::Poller poller({&sub, &pull, &pub});
   zmq::message_t msg;
   for (;;) {
@@ -409,6 +427,7 @@ int Selector::run() {
   sub.close();
   pull.close();
   pub.close();
+  updates.close();
   ctx.shutdown();
   return 0;
 }

@@ -40,17 +40,14 @@ struct TempDir {
 
 /// The endpoints of one pipeline, on free loopback ports.
 struct Endpoints {
-  std::string clouds = "tcp://127.0.0.1:" + std::to_string(net::free_tcp_port());
-  std::string candidates = "tcp://127.0.0.1:" + std::to_string(net::free_tcp_port());
-  std::string frames = "tcp://127.0.0.1:" + std::to_string(net::free_tcp_port());
+  net::LoopbackEndpoints ep = net::LoopbackEndpoints::pick();
+  std::string frames = ep.frames;
 
   std::vector<std::string> args(const char* program, const std::string& model,
                                 std::vector<std::string> extra) const {
-    std::vector<std::string> a = {
-        bin(program), "--clouds-bind",     clouds,     "--clouds-connect",
-        clouds,       "--candidates-bind", candidates, "--candidates-connect",
-        candidates,   "--frames-bind",     frames,     "--frames-connect",
-        frames,       "--model",           model};
+    std::vector<std::string> a = {bin(program), "--model", model};
+    const auto flags = ep.flags();
+    a.insert(a.end(), flags.begin(), flags.end());
     a.insert(a.end(), extra.begin(), extra.end());
     return a;
   }
@@ -183,6 +180,7 @@ TEST_CASE("hamner replayed through eleven-plus searcher processes is labeled as 
     const auto sum = last_event(*s, "summary");
     CHECK(sum["received"] == frames);
     CHECK(sum["sent"] == frames);
+    CHECK(sum["late_updates"] == 0);  // adapted shapes arrived before they took effect
   }
   CHECK(last_event(sub, "summary")["gaps"] == 0);
 }

@@ -201,3 +201,34 @@ TEST_CASE("a labeled frame and the model description round-trip with names") {
           wire::Rejection::bad_content);
   }
 }
+
+TEST_CASE("a shape update round-trips and is checked against the model") {
+  const Model model = toy::model();
+  ShapeSnapshot snap;
+  snap.effective_frame = 17;
+  const Part& part = model.parts[0];
+  ShapeSnapshot::PartShape ps{0, part.shape, part.radius, part.distance, part.tolerance, {}};
+  ps.distance[1] += 2.5;
+  ps.exemplar.assign(part.size() * (part.size() - 1) / 2, 100.0f);
+  snap.parts.push_back(ps);
+  wire::Encoder enc(8);
+  const auto bytes = copy(enc.shapes(wire::model_id(model), 5, snap));
+  const wire::Received r = wire::open(bytes.data(), bytes.size());
+  REQUIRE(r.type() == fb::Body::ShapeUpdate);
+  ShapeSnapshot back;
+  std::string detail;
+  REQUIRE(wire::read_shapes(*r.envelope->body_as_ShapeUpdate(), model, back, detail) ==
+          wire::Rejection::none);
+  CHECK(back.effective_frame == 17);
+  REQUIRE(back.parts.size() == 1);
+  CHECK(back.parts[0].distance == ps.distance);
+  CHECK(back.parts[0].exemplar == ps.exemplar);
+  SUBCASE("sizes that do not fit the part are refused") {
+    ShapeSnapshot wrong = snap;
+    wrong.parts[0].radius.pop_back();
+    const auto b2 = copy(enc.shapes(wire::model_id(model), 5, wrong));
+    const wire::Received r2 = wire::open(b2.data(), b2.size());
+    CHECK(wire::read_shapes(*r2.envelope->body_as_ShapeUpdate(), model, back, detail) ==
+          wire::Rejection::bad_content);
+  }
+}

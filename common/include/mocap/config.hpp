@@ -32,6 +32,7 @@ struct Config {
   std::string clouds_bind = "tcp://127.0.0.1:7101", clouds_connect = "tcp://127.0.0.1:7101";
   std::string candidates_bind = "tcp://127.0.0.1:7102", candidates_connect = "tcp://127.0.0.1:7102";
   std::string frames_bind = "tcp://127.0.0.1:7103", frames_connect = "tcp://127.0.0.1:7103";
+  std::string updates_bind = "tcp://127.0.0.1:7104", updates_connect = "tcp://127.0.0.1:7104";
   std::string input_bind;  ///< ingest's live input (PULL); empty: not listening
   double deadline_ms = 5;  ///< selector: publish this long after the cloud, answered or not
   int max_pending = 64;    ///< selector: frames waiting for candidate sets at most

@@ -79,6 +79,14 @@ class SequenceTracker {
 /// A TCP port on 127.0.0.1 that is free now (the kernel's choice), for tests and `mocap run`.
 int free_tcp_port();
 
+/// The four endpoints of one pipeline on free loopback ports (`mocap run`, tests), and the
+/// config flags that give them to every service (each binds or connects to the same address).
+struct LoopbackEndpoints {
+  std::string clouds, candidates, frames, updates;
+  static LoopbackEndpoints pick();
+  std::vector<std::string> flags() const;
+};
+
 /// A random 64-bit id for this process (Envelope.sender, MarkerCloud.stream).
 std::uint64_t random_id();
 

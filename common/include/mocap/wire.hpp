@@ -7,6 +7,7 @@
 
 #include <flatbuffers/flatbuffers.h>
 
+#include "mocap/adapt.hpp"
 #include "mocap/labeling.hpp"
 #include "mocap/model.hpp"
 #include "mocap/search.hpp"
@@ -85,6 +86,7 @@ class Encoder {
   Bytes frame(const FrameHeader& header, const Labeling& labeling,
               const std::vector<bool>& answered, const std::vector<int>& truth);
   Bytes model(const Model& model, std::uint64_t id);
+  Bytes shapes(std::uint64_t model_id, std::uint64_t stream, const ShapeSnapshot& snapshot);
 
   std::uint64_t sender() const { return sender_; }
 
@@ -132,6 +134,10 @@ BatchHeader read_batch_header(const fb::CandidateBatch& in);
 /// Copies a verified labeled frame; checks it against the model description the client holds.
 Rejection read_frame(const fb::LabeledFrame& in, const ModelInfo& model, FrameMessage& out,
                      std::string& detail);
+
+/// Copies a verified shape update; every part is checked against the model (sizes, finite).
+Rejection read_shapes(const fb::ShapeUpdate& in, const Model& model, ShapeSnapshot& out,
+                      std::string& detail);
 
 Rejection read_model(const fb::ModelDescription& in, ModelInfo& out, std::string& detail);
 ModelInfo model_info(const Model& model);
