@@ -10,6 +10,7 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
 endif()
 
 option(MOCAP_BUILD_TESTS "Build the test suite" ON)
+option(MOCAP_BUILD_BENCHMARKS "Build the benchmarks (Google Benchmark)" ON)
 option(MOCAP_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 
 include(GNUInstallDirs)
@@ -34,6 +35,9 @@ add_subdirectory(schema)
 add_subdirectory(common)
 add_subdirectory(clients)
 add_subdirectory(services)
+if(MOCAP_BUILD_BENCHMARKS)
+  add_subdirectory(bench)
+endif()
 
 if(MOCAP_BUILD_TESTS)
   enable_testing()

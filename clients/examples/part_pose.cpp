@@ -8,9 +8,9 @@
 #include "mocap/client.hpp"
 
 int main(int argc, char** argv) {
-  if (argc < 3) {
+  if (argc < 3 || std::string(argv[1]) == "--help") {
     std::fprintf(stderr, "usage: %s ENDPOINT PART [FRAMES]\n", argv[0]);
-    return 2;
+    return argc >= 2 && std::string(argv[1]) == "--help" ? 0 : 2;
   }
   const std::string part = argv[2];
   const long frames = argc > 3 ? std::atol(argv[3]) : 0;

@@ -4,11 +4,13 @@
 #include <poll.h>
 #include <signal.h>
 #include <sys/prctl.h>
+#include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <cerrno>
 #include <climits>
+#include <cstdio>
 #include <cstring>
 
 #include "mocap/error.hpp"
@@ -25,18 +27,28 @@ int decode_status(int raw) {
 
 }  // namespace
 
-ChildProcess::ChildProcess(const std::vector<std::string>& argv) {
+ChildProcess::ChildProcess(const std::vector<std::string>& argv, const std::string& stderr_path) {
   if (argv.empty()) throw Error("no program to start");
   int fds[2];
   if (::pipe2(fds, O_CLOEXEC) != 0) throw Error("pipe: " + std::string(std::strerror(errno)));
   std::vector<char*> args;
   for (const auto& a : argv) args.push_back(const_cast<char*>(a.c_str()));
   args.push_back(nullptr);
+  int err_fd = -1;
+  if (!stderr_path.empty()) {
+    err_fd = ::open(stderr_path.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
+    if (err_fd < 0) {
+      ::close(fds[0]);
+      ::close(fds[1]);
+      throw Error(stderr_path + ": " + std::strerror(errno));
+    }
+  }
   const pid_t parent = ::getpid();
   pid_ = ::fork();
   if (pid_ < 0) {
     ::close(fds[0]);
     ::close(fds[1]);
+    if (err_fd >= 0) ::close(err_fd);
     throw Error("fork: " + std::string(std::strerror(errno)));
   }
   if (pid_ == 0) {
@@ -44,12 +56,14 @@ ChildProcess::ChildProcess(const std::vector<std::string>& argv) {
     ::prctl(PR_SET_PDEATHSIG, SIGTERM);
     if (::getppid() != parent) ::_exit(127);
     ::dup2(fds[1], STDOUT_FILENO);
+    if (err_fd >= 0) ::dup2(err_fd, STDERR_FILENO);
     ::execv(args[0], args.data());
     const char msg[] = "exec failed\n";
     [[maybe_unused]] auto n = ::write(STDERR_FILENO, msg, sizeof msg - 1);
     ::_exit(127);
   }
   ::close(fds[1]);
+  if (err_fd >= 0) ::close(err_fd);
   out_fd_ = fds[0];
 }
 
@@ -103,9 +117,12 @@ std::optional<int> ChildProcess::wait(std::chrono::milliseconds timeout) {
   const auto end = std::chrono::steady_clock::now() + timeout;
   for (;;) {
     int raw = 0;
-    const pid_t r = ::waitpid(pid_, &raw, WNOHANG);
+    rusage usage{};
+    const pid_t r = ::wait4(pid_, &raw, WNOHANG, &usage);
     if (r == pid_) {
       status_ = decode_status(raw);
+      cpu_seconds_ = double(usage.ru_utime.tv_sec + usage.ru_stime.tv_sec) +
+                     double(usage.ru_utime.tv_usec + usage.ru_stime.tv_usec) * 1e-6;
       while (pump(std::chrono::milliseconds(0)) && out_fd_ >= 0) {
         pollfd p{out_fd_, POLLIN, 0};
         if (::poll(&p, 1, 0) <= 0) break;
@@ -132,6 +149,26 @@ int ChildProcess::stop(std::chrono::milliseconds grace) {
   if (auto s = wait(grace)) return *s;
   signal(SIGKILL);
   return wait(std::chrono::milliseconds(5000)).value_or(-1);
+}
+
+double ChildProcess::cpu_seconds_now() const {
+  if (!running()) return cpu_seconds_;
+  std::FILE* f = std::fopen(("/proc/" + std::to_string(pid_) + "/stat").c_str(), "r");
+  if (!f) return 0;
+  char buf[4096];
+  const std::size_t n = std::fread(buf, 1, sizeof buf - 1, f);
+  std::fclose(f);
+  buf[n] = 0;
+  // Fields after the command name (which may hold spaces) start after the last ')'.
+  const char* p = std::strrchr(buf, ')');
+  if (!p) return 0;
+  unsigned long utime = 0, stime = 0;
+  // state ppid pgrp session tty tpgid flags minflt cminflt majflt cmajflt utime stime
+  if (std::sscanf(p + 2, "%*c %*d %*d %*d %*d %*d %*u %*u %*u %*u %*u %lu %lu", &utime, &stime) !=
+      2) {
+    return 0;
+  }
+  return double(utime + stime) / double(::sysconf(_SC_CLK_TCK));
 }
 
 std::string executable_dir() {

@@ -2,9 +2,12 @@
 
 #include <signal.h>
 
+#include <sys/resource.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <ostream>
@@ -32,6 +35,8 @@ and ends with a summary; Ctrl-C stops everything.
   --duration S        stop after S seconds
   --searchers N       searcher processes; the parts are split over them (default: one per part)
   --deadline-ms MS    the selector's deadline after each cloud (default 5)
+  --logs DIR          write each service's log to DIR/<service>.log (default: a temporary
+                      directory, removed at the end unless a service failed)
   --json              print the summary as one JSON object on stdout
   --quiet             no live progress
 )";
@@ -94,9 +99,24 @@ int run_command(const Args& args, std::ostream& out) {
     argv.insert(argv.end(), extra.begin(), extra.end());
     return argv;
   };
+  // The services' logs go to files, so that they do not tear the progress line.
+  std::string logs = args.get_or("logs", "");
+  const bool temporary_logs = logs.empty();
+  if (temporary_logs) {
+    char tmpl[] = "/tmp/mocap-run-XXXXXX";
+    if (!::mkdtemp(tmpl)) throw Error("cannot create a directory for the logs");
+    logs = tmpl;
+  } else {
+    std::filesystem::create_directories(logs);
+  }
+  auto start = [&](const std::string& program, const std::string& log_name,
+                   std::vector<std::string> extra) {
+    return std::make_unique<ChildProcess>(argv_for(program, std::move(extra)),
+                                          logs + "/" + log_name + ".log");
+  };
 
-  auto selector = std::make_unique<ChildProcess>(
-      argv_for("mocap-selector", {"--deadline-ms", std::to_string(deadline_ms)}));
+  auto selector =
+      start("mocap-selector", "mocap-selector", {"--deadline-ms", std::to_string(deadline_ms)});
   wait_ready(*selector, "mocap-selector");
 
   // This process is the subscriber; the selector sends the model description when it sees the
@@ -116,7 +136,7 @@ int run_command(const Args& args, std::ostream& out) {
       parts += (parts.empty() ? "" : ",") + model.parts[p].name;
     }
     searcher_procs.push_back(
-        std::make_unique<ChildProcess>(argv_for("mocap-searcher", {"--part", parts})));
+        start("mocap-searcher", "mocap-searcher-" + std::to_string(s + 1), {"--part", parts}));
   }
   for (auto& s : searcher_procs) wait_ready(*s, "mocap-searcher");
 
@@ -134,11 +154,27 @@ int run_command(const Args& args, std::ostream& out) {
     }
   }
   if (args.flag("loop")) ingest_args.push_back("--loop");
-  auto ingest = std::make_unique<ChildProcess>(argv_for("mocap-ingest", ingest_args));
+  auto ingest = start("mocap-ingest", "mocap-ingest", ingest_args);
   wait_ready(*ingest, "mocap-ingest");
+  // CPU is counted from here (start-up, e.g. loading and calibrating the model, is left out).
+  auto cpu_of = [&] {
+    std::vector<double> v = {ingest->cpu_seconds_now(), selector->cpu_seconds_now(), 0};
+    for (auto& p : searcher_procs) v[2] += p->cpu_seconds_now();
+    return v;
+  };
+  auto self_cpu = [] {
+    rusage self{};
+    ::getrusage(RUSAGE_SELF, &self);
+    return double(self.ru_utime.tv_sec + self.ru_stime.tv_sec) +
+           double(self.ru_utime.tv_usec + self.ru_stime.tv_usec) * 1e-6;
+  };
+  const std::vector<double> cpu_start = cpu_of();
+  const double self_start = self_cpu();
+  std::vector<double> cpu_end = cpu_start;
+  double self_end = self_start;
 
   Scorer scorer(model);
-  std::vector<double> latency;
+  std::vector<double> latency, hop_ingest, hop_label, hop_deliver;
   std::uint64_t received = 0, labeled_frames_with_truth = 0;
   const std::vector<Vec3> no_removed;
   auto last_progress = std::chrono::steady_clock::now();
@@ -156,14 +192,18 @@ int run_command(const Args& args, std::ostream& out) {
       last_frame = now;
       ++received;
       latency.push_back(f->latency_us());
+      const auto& h = f->message.header;
+      hop_ingest.push_back(double(h.cloud_send_ns - h.capture_ns) / 1000.0);
+      hop_label.push_back(double(h.publish_ns - h.cloud_send_ns) / 1000.0);
+      hop_deliver.push_back(double(f->received_ns - h.publish_ns) / 1000.0);
       if (!f->message.truth.empty()) {
         ++labeled_frames_with_truth;
         scorer.add(f->labeling(), f->message.truth, no_removed, f->message.header.search_us);
       }
     }
     const bool ingest_done = !ingest->running() || ingest->wait(std::chrono::milliseconds(0));
-    if (ingest_done && now - last_frame > quiet_after) break;
-    if (!quiet && (now - last_progress > std::chrono::seconds(1) || (ingest_done && !f))) {
+    const bool done = ingest_done && now - last_frame > quiet_after;
+    if (!quiet && (now - last_progress > std::chrono::seconds(1) || done)) {
       const EvalResult& r = scorer.partial();
       std::fprintf(
           stderr, "\r  frames %llu  accuracy %.4f  wrong_rate %.5f  latency p50 %.0f us ",
@@ -176,13 +216,28 @@ int run_command(const Args& args, std::ostream& out) {
       std::fflush(stderr);
       last_progress = now;
     }
+    if (done) break;
   }
   if (!quiet) std::fprintf(stderr, "\n");
+  cpu_end = cpu_of();
+  self_end = self_cpu();
   // Stop from the source down, so that every process prints its counters.
   ingest->stop();
   for (auto& s : searcher_procs) s->signal(SIGTERM);
   for (auto& s : searcher_procs) s->stop();
   selector->stop();
+
+  bool failed = false;
+  for (auto& p : searcher_procs) failed = failed || p->stop() != 0;
+  failed = failed || ingest->stop() != 0 || selector->stop() != 0;
+  const double cpu_ingest = cpu_end[0] - cpu_start[0], cpu_selector = cpu_end[1] - cpu_start[1],
+               cpu_searchers = cpu_end[2] - cpu_start[2], cpu_self = self_end - self_start;
+  const double per_frame = received ? 1e6 / double(received) : 0;
+  if (temporary_logs && !failed) {
+    std::filesystem::remove_all(logs);
+  } else if (failed) {
+    std::fprintf(stderr, "mocap run: a service failed; logs in %s\n", logs.c_str());
+  }
 
   const nlohmann::json ingest_summary = summary_of(*ingest);
   const nlohmann::json selector_summary = summary_of(*selector);
@@ -204,6 +259,18 @@ int run_command(const Args& args, std::ostream& out) {
       {"latency_us_p50", percentile(latency, 0.5)},
       {"latency_us_p99", percentile(latency, 0.99)},
       {"latency_us_max", latency.empty() ? 0.0 : *std::max_element(latency.begin(), latency.end())},
+      {"latency_us_p999", percentile(latency, 0.999)},
+      {"hop_us_p50",
+       {{"capture_to_ingest_send", percentile(hop_ingest, 0.5)},
+        {"ingest_send_to_publish", percentile(hop_label, 0.5)},
+        {"publish_to_subscriber", percentile(hop_deliver, 0.5)}}},
+      {"cpu_us_per_frame",
+       {{"ingest", cpu_ingest * per_frame},
+        {"searchers", cpu_searchers * per_frame},
+        {"selector", cpu_selector * per_frame},
+        {"subscriber", cpu_self * per_frame},
+        {"total", (cpu_ingest + cpu_searchers + cpu_selector + cpu_self) * per_frame}}},
+      {"logs", temporary_logs && !failed ? "" : logs},
       {"searcher_processes", searchers},
       {"subscriber_gaps", sub.stats().gaps},
       {"interrupted", interrupted},
@@ -233,6 +300,7 @@ int run_command(const Args& args, std::ostream& out) {
                   s["latency_us_max"].get<double>());
     out << line;
   }
+  if (failed) return 1;
   return interrupted ? 130 : 0;
 }
 

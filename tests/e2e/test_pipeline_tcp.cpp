@@ -245,3 +245,37 @@ TEST_CASE("mocap run: the one-command pipeline on the built-in subject, lossless
   CHECK(s["wrong_rate"].get<double>() == 0.0);
   CHECK(s["latency_us_p50"].get<double>() > 0);
 }
+
+namespace {
+
+/// The children of a process, from /proc.
+std::vector<int> children_of(int pid) {
+  std::vector<int> out;
+  for (const auto& task : fs::directory_iterator("/proc/" + std::to_string(pid) + "/task")) {
+    std::ifstream in(task.path() / "children");
+    for (int child; in >> child;) out.push_back(child);
+  }
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("Ctrl-C on mocap run stops every child and leaves no process behind") {
+  ChildProcess run({bin("mocap"), "run", "--loop", "--duration", "600", "--quiet"});
+  // Ready once the ingest (the last child started) is there: selector, searchers, ingest.
+  std::vector<int> children;
+  const auto end = std::chrono::steady_clock::now() + seconds(30);
+  while (children.size() < 13 && std::chrono::steady_clock::now() < end) {
+    children = children_of(run.pid());
+    if (children.size() < 13) ::usleep(20000);  // polling /proc, not synchronising
+  }
+  REQUIRE(children.size() == 13);  // selector, 11 searchers, ingest
+  run.signal(SIGINT);
+  const auto status = run.wait(seconds(30));
+  REQUIRE(status.has_value());
+  CHECK(*status == 130);
+  for (int pid : children) {
+    INFO("child " << pid);
+    CHECK(!fs::exists("/proc/" + std::to_string(pid)));
+  }
+}

@@ -13,8 +13,9 @@ namespace mocap {
 /// dies, so nothing is left behind. Not copyable; the destructor kills a child still running.
 class ChildProcess {
  public:
-  /// Starts argv[0] (a path) with the arguments; stderr is inherited. Throws Error.
-  explicit ChildProcess(const std::vector<std::string>& argv);
+  /// Starts argv[0] (a path) with the arguments; stderr is inherited, or appended to the file
+  /// `stderr_path` when given. Throws Error.
+  explicit ChildProcess(const std::vector<std::string>& argv, const std::string& stderr_path = "");
   ~ChildProcess();
   ChildProcess(const ChildProcess&) = delete;
   ChildProcess& operator=(const ChildProcess&) = delete;
@@ -31,6 +32,10 @@ class ChildProcess {
   /// SIGTERM, then SIGKILL after `grace`; returns the exit status.
   int stop(std::chrono::milliseconds grace = std::chrono::milliseconds(3000));
   bool running() const { return !status_; }
+  /// CPU time (user + system) the child used, known once it has exited; 0 before.
+  double cpu_seconds() const { return cpu_seconds_; }
+  /// CPU time used so far by the running child (from /proc; 0 when it cannot be read).
+  double cpu_seconds_now() const;
   pid_t pid() const { return pid_; }
   int stdout_fd() const { return out_fd_; }
 
@@ -42,6 +47,7 @@ class ChildProcess {
   std::vector<std::string> lines_;
   std::size_t next_line_ = 0;
   std::optional<int> status_;
+  double cpu_seconds_ = 0;
 };
 
 /// The directory of the running executable (to find the sibling service binaries).

@@ -1,0 +1,213 @@
+// The latency floor of the pipeline's socket pattern with no work: a source PUBlishes fixed-size
+// messages at a rate to N worker processes (SUB), each PUSHes a message of the same size to one
+// sink (PULL), which PUBlishes one message per frame once all N have answered to a subscriber
+// that measures the latency from the source's stamp. The same processes, sockets and options as
+// the pipeline (ingest, searchers, selector, subscriber), without the labeling.
+//   bench_floor [--workers N] [--rate HZ] [--duration S] [--bytes B] [--json]
+#include <unistd.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <thread>
+
+#include "mocap/args.hpp"
+#include "mocap/net.hpp"
+#include "mocap/process.hpp"
+
+namespace {
+
+using namespace mocap;
+using Clock = std::chrono::steady_clock;
+
+struct Stamp {
+  std::uint64_t frame;
+  std::int64_t sent_ns;
+};
+
+double percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  const auto k = static_cast<std::size_t>(std::ceil(q * double(v.size())) - 1);
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
+  return v[k];
+}
+
+int source(const Args& a) {
+  zmq::context_t ctx(1);
+  zmq::socket_t pub = net::open_socket(ctx, zmq::socket_type::xpub, SocketOptions{});
+  pub.set(zmq::sockopt::xpub_verbose, 1);
+  pub.bind(a.required("source"));
+  const long workers = a.integer("workers", 11, 1, 1000);
+  long joined = 0;
+  zmq::message_t m;
+  while (joined < workers && !net::StopSignal::requested()) {
+    if (pub.recv(m, zmq::recv_flags::dontwait)) {
+      if (m.size() > 0 && static_cast<const char*>(m.data())[0] == 1) ++joined;
+    } else {
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    }
+  }
+  std::printf("{\"event\":\"ready\"}\n");
+  std::fflush(stdout);
+  const double rate = a.number("rate", 240, 1, 1e6);
+  const auto frames = static_cast<std::uint64_t>(a.number("duration", 10, 0.1, 1e5) * rate);
+  std::vector<char> payload(static_cast<std::size_t>(a.integer("bytes", 600, 16, 1 << 24)), 'x');
+  const auto start = Clock::now() + std::chrono::milliseconds(200);
+  for (std::uint64_t k = 0; k < frames && !net::StopSignal::requested(); ++k) {
+    std::this_thread::sleep_until(start + std::chrono::duration_cast<Clock::duration>(
+                                              std::chrono::duration<double>(double(k) / rate)));
+    const Stamp s{k, net::now_ns()};
+    std::memcpy(payload.data(), &s, sizeof s);
+    pub.send(zmq::const_buffer(payload.data(), payload.size()), zmq::send_flags::dontwait);
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  return 0;
+}
+
+int worker(const Args& a) {
+  zmq::context_t ctx(1);
+  zmq::socket_t sub = net::open_socket(ctx, zmq::socket_type::sub, SocketOptions{});
+  sub.set(zmq::sockopt::subscribe, "");
+  sub.connect(a.required("source"));
+  zmq::socket_t push = net::open_socket(ctx, zmq::socket_type::push, SocketOptions{});
+  net::connect_and_wait(ctx, push, a.required("sink"), std::chrono::milliseconds(5000));
+  std::printf("{\"event\":\"ready\"}\n");
+  std::fflush(stdout);
+  net::Poller poller({&sub});
+  zmq::message_t m;
+  while (poller.wait(std::chrono::milliseconds(1000))) {
+    while (sub.recv(m, zmq::recv_flags::dontwait)) {
+      push.send(zmq::const_buffer(m.data(), m.size()), zmq::send_flags::dontwait);
+    }
+  }
+  return 0;
+}
+
+int sink(const Args& a) {
+  zmq::context_t ctx(1);
+  zmq::socket_t pull = net::open_socket(ctx, zmq::socket_type::pull, SocketOptions{});
+  pull.bind(a.required("sink"));
+  zmq::socket_t pub = net::open_socket(ctx, zmq::socket_type::xpub, SocketOptions{});
+  pub.bind(a.required("frames"));
+  const auto workers = static_cast<std::size_t>(a.integer("workers", 11, 1, 1000));
+  std::printf("{\"event\":\"ready\"}\n");
+  std::fflush(stdout);
+  net::Poller poller({&pull, &pub});
+  zmq::message_t m;
+  std::uint64_t frame = 0;
+  std::size_t count = 0;
+  while (poller.wait(std::chrono::milliseconds(1000))) {
+    while (pub.recv(m, zmq::recv_flags::dontwait)) {
+    }
+    while (pull.recv(m, zmq::recv_flags::dontwait)) {
+      Stamp s;
+      std::memcpy(&s, m.data(), sizeof s);
+      if (s.frame != frame) {
+        frame = s.frame;
+        count = 0;
+      }
+      if (++count == workers) {
+        pub.send(zmq::const_buffer(m.data(), m.size()), zmq::send_flags::dontwait);
+      }
+    }
+  }
+  return 0;
+}
+
+int run(const Args& a) {
+  const std::string bin = executable_dir() + "/bench_floor";
+  const std::string src = "tcp://127.0.0.1:" + std::to_string(net::free_tcp_port());
+  const std::string snk = "tcp://127.0.0.1:" + std::to_string(net::free_tcp_port());
+  const std::string frm = "tcp://127.0.0.1:" + std::to_string(net::free_tcp_port());
+  const std::string workers = std::to_string(a.integer("workers", 11, 1, 1000));
+  const std::string rate = a.get_or("rate", "240"), duration = a.get_or("duration", "10"),
+                    bytes = a.get_or("bytes", "600");
+  auto role = [&](const char* r) {
+    return std::vector<std::string>{bin,  "--role",     r,        "--source",  src,     "--sink",
+                                    snk,  "--frames",   frm,      "--workers", workers, "--rate",
+                                    rate, "--duration", duration, "--bytes",   bytes};
+  };
+  ChildProcess sink_proc(role("sink"));
+  sink_proc.read_line(std::chrono::seconds(10));
+  zmq::context_t ctx(1);
+  zmq::socket_t sub = net::open_socket(ctx, zmq::socket_type::sub, SocketOptions{});
+  sub.set(zmq::sockopt::subscribe, "");
+  net::connect_and_wait(ctx, sub, frm, std::chrono::seconds(5));
+  std::vector<std::unique_ptr<ChildProcess>> procs;
+  for (long i = 0; i < std::stol(workers); ++i) {
+    procs.push_back(std::make_unique<ChildProcess>(role("worker")));
+  }
+  for (auto& p : procs) p->read_line(std::chrono::seconds(10));
+  ChildProcess source_proc(role("source"));
+  source_proc.read_line(std::chrono::seconds(30));
+  std::vector<double> latency;
+  net::Poller poller({&sub});
+  zmq::message_t m;
+  auto last = Clock::now();
+  while (poller.wait(std::chrono::milliseconds(100))) {
+    while (sub.recv(m, zmq::recv_flags::dontwait)) {
+      Stamp s;
+      std::memcpy(&s, m.data(), sizeof s);
+      latency.push_back(double(net::now_ns() - s.sent_ns) / 1000.0);
+      last = Clock::now();
+    }
+    if (!source_proc.running() || source_proc.wait(std::chrono::milliseconds(0))) {
+      if (Clock::now() - last > std::chrono::milliseconds(500)) break;
+    }
+  }
+  const auto cpu = [](const ChildProcess& p) { return p.cpu_seconds(); };
+  double cpu_total = 0;
+  source_proc.stop();
+  for (auto& p : procs) {
+    p->stop();
+    cpu_total += cpu(*p);
+  }
+  sink_proc.stop();
+  cpu_total += cpu(source_proc) + cpu(sink_proc);
+  const double offered = std::stod(rate) * std::stod(duration);
+  nlohmann::json out = {
+      {"workers", std::stol(workers)},
+      {"rate_hz", std::stod(rate)},
+      {"bytes", std::stol(bytes)},
+      {"frames_offered", offered},
+      {"frames_received", latency.size()},
+      {"latency_us_p50", percentile(latency, 0.5)},
+      {"latency_us_p99", percentile(latency, 0.99)},
+      {"latency_us_p999", percentile(latency, 0.999)},
+      {"latency_us_max", latency.empty() ? 0 : *std::max_element(latency.begin(), latency.end())},
+      {"cpu_us_per_frame", latency.empty() ? 0 : cpu_total * 1e6 / double(latency.size())}};
+  if (a.flag("json")) {
+    std::printf("%s\n", out.dump().c_str());
+  } else {
+    std::printf(
+        "floor, %s workers, %s Hz, %s bytes: received %zu of %.0f, latency p50 %.0f us  p99 %.0f "
+        "us  p999 %.0f us  max %.0f us, CPU %.0f us/frame (all processes)\n",
+        workers.c_str(), rate.c_str(), bytes.c_str(), latency.size(), offered,
+        out["latency_us_p50"].get<double>(), out["latency_us_p99"].get<double>(),
+        out["latency_us_p999"].get<double>(), out["latency_us_max"].get<double>(),
+        out["cpu_us_per_frame"].get<double>());
+  }
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  try {
+    const Args a(argc, argv, 1,
+                 {"role", "source", "sink", "frames", "workers", "rate", "duration", "bytes"},
+                 {"json"});
+    net::StopSignal::install();
+    const std::string r = a.get_or("role", "run");
+    if (r == "source") return source(a);
+    if (r == "worker") return worker(a);
+    if (r == "sink") return sink(a);
+    return run(a);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "bench_floor: %s\n", e.what());
+    return 1;
+  }
+}
