@@ -97,19 +97,22 @@ int sink(const Args& a) {
   std::fflush(stdout);
   net::Poller poller({&pull, &pub});
   zmq::message_t m;
-  std::uint64_t frame = 0;
-  std::size_t count = 0;
+  // Answers of the frames in flight, by frame number (answers of two frames may interleave).
+  constexpr std::size_t kRing = 256;
+  std::vector<std::uint64_t> ring_frame(kRing, ~0ull);
+  std::vector<std::size_t> ring_count(kRing, 0);
   while (poller.wait(std::chrono::milliseconds(1000))) {
     while (pub.recv(m, zmq::recv_flags::dontwait)) {
     }
     while (pull.recv(m, zmq::recv_flags::dontwait)) {
       Stamp s;
       std::memcpy(&s, m.data(), sizeof s);
-      if (s.frame != frame) {
-        frame = s.frame;
-        count = 0;
+      const std::size_t slot = s.frame % kRing;
+      if (ring_frame[slot] != s.frame) {
+        ring_frame[slot] = s.frame;
+        ring_count[slot] = 0;
       }
-      if (++count == workers) {
+      if (++ring_count[slot] == workers) {
         pub.send(zmq::const_buffer(m.data(), m.size()), zmq::send_flags::dontwait);
       }
     }

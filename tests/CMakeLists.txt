@@ -37,3 +37,21 @@ foreach(src ${e2e_tests})
   add_dependencies(${name} mocap mocap-ingest mocap-searcher mocap-selector mocap-sub)
 endforeach()
 add_subdirectory(install)
+
+# The benchmarks, run briefly as smoke tests (no timing is checked; the figures come from full
+# runs, see the README).
+if(MOCAP_BUILD_BENCHMARKS)
+  set(bin ${CMAKE_RUNTIME_OUTPUT_DIRECTORY})
+  add_test(NAME bench_engine_smoke COMMAND ${bin}/bench_engine --benchmark_min_time=0.001)
+  add_test(NAME bench_floor_smoke COMMAND ${bin}/bench_floor --workers 3 --rate 240 --duration 1)
+  add_test(NAME bench_table1_smoke COMMAND ${bin}/mocap bench table1 --duration 2)
+  add_test(NAME bench_pipeline_smoke
+           COMMAND ${bin}/mocap bench pipeline --duration 1 --rates 240 --sustain 500
+                   --sustain-duration 1)
+  set_tests_properties(bench_engine_smoke bench_floor_smoke bench_table1_smoke
+                       bench_pipeline_smoke PROPERTIES TIMEOUT 300 LABELS bench)
+  if(TARGET bench_scaling)
+    add_test(NAME bench_scaling_smoke COMMAND ${bin}/bench_scaling --smoke)
+    set_tests_properties(bench_scaling_smoke PROPERTIES TIMEOUT 300 LABELS bench)
+  endif()
+endif()

@@ -106,9 +106,12 @@ Encoder::Bytes Encoder::candidates(const BatchHeader& h, const CandidateSet* con
     for (std::size_t i = 0; i < set.size(); ++i) {
       const Candidate& c = set[i];
       const auto points = fbb_.CreateVector(c.points);
+      const std::size_t estimated = c.positions.size() - static_cast<std::size_t>(c.observed);
       fb::Vec3* pos = nullptr;
-      const auto positions = fbb_.CreateUninitializedVectorOfStructs(c.positions.size(), &pos);
-      for (std::size_t k = 0; k < c.positions.size(); ++k) pos[k] = to_fb(c.positions[k]);
+      const auto positions = fbb_.CreateUninitializedVectorOfStructs(estimated, &pos);
+      for (std::size_t k = 0, e = 0; k < c.positions.size() && e < estimated; ++k) {
+        if (c.points[k] < 0) pos[e++] = to_fb(c.positions[k]);
+      }
       const fb::Mat3 rotation(flatbuffers::span<const double, 9>(c.pose.rotation.m.data(), 9));
       const fb::Vec3 translation = to_fb(c.pose.translation);
       fb::CandidateBuilder b(fbb_);
@@ -278,9 +281,10 @@ BatchHeader read_batch_header(const fb::CandidateBatch& in) {
   return {in.frame(), in.stream(), in.model_id(), in.compute_us(), in.received_ns(), in.send_ns()};
 }
 
-Rejection read_candidates(const fb::CandidateBatch& in, const Model& model, std::size_t point_count,
-                          std::vector<CandidateSet>& sets, std::vector<int>& touched,
-                          std::string& detail) {
+Rejection read_candidates(const fb::CandidateBatch& in, const Model& model,
+                          const std::vector<Vec3>& cloud, std::vector<CandidateSet>& sets,
+                          std::vector<int>& touched, std::string& detail) {
+  const std::size_t point_count = cloud.size();
   touched.clear();
   if (!in.sets()) return Rejection::none;
   // Check everything first, so that a bad batch leaves `sets` as it was.
@@ -291,14 +295,20 @@ Rejection read_candidates(const fb::CandidateBatch& in, const Model& model, std:
     const Part& part = model.parts[set->part()];
     if (!set->candidates()) continue;
     for (const fb::Candidate* c : *set->candidates()) {
-      if (length(c->points()) != part.size() || length(c->positions()) != part.size()) {
+      if (length(c->points()) != part.size()) {
         return bad(detail, "candidate of part " + part.name + " has the wrong number of slots");
       }
+      std::size_t unseen = 0;
       for (int p : *c->points()) {
         if (p < -1 || p >= static_cast<long>(point_count)) {
           return bad(detail, "candidate of part " + part.name + " names point " +
                                  std::to_string(p) + " of " + std::to_string(point_count));
         }
+        unseen += p < 0;
+      }
+      if (length(c->positions()) != unseen || part.size() - unseen != std::size_t(c->observed())) {
+        return bad(detail, "candidate of part " + part.name +
+                               " does not have one estimated position per marker not seen");
       }
       if (!c->rotation() || !c->translation() || !finite(*c->translation()) ||
           !std::isfinite(c->score()) || !std::isfinite(c->residual_mm())) {
@@ -319,9 +329,11 @@ Rejection read_candidates(const fb::CandidateBatch& in, const Model& model, std:
     if (!set->candidates()) continue;
     for (const fb::Candidate* c : *set->candidates()) {
       Candidate& cand = out.add(c->points()->size());
-      for (unsigned k = 0; k < c->points()->size(); ++k) {
-        cand.points[k] = c->points()->Get(k);
-        cand.positions[k] = from_fb(*c->positions()->Get(k));
+      for (unsigned k = 0, e = 0; k < c->points()->size(); ++k) {
+        const int p = c->points()->Get(k);
+        cand.points[k] = p;
+        cand.positions[k] =
+            p >= 0 ? cloud[static_cast<std::size_t>(p)] : from_fb(*c->positions()->Get(e++));
       }
       for (std::size_t k = 0; k < 9; ++k) cand.pose.rotation.m[k] = c->rotation()->m()->Get(at(k));
       cand.pose.translation = from_fb(*c->translation());

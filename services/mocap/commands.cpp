@@ -7,6 +7,7 @@
 #include <iostream>
 #include <nlohmann/json.hpp>
 
+#include "bench.hpp"
 #include "mocap/args.hpp"
 #include "mocap/calibrate.hpp"
 #include "mocap/error.hpp"
@@ -28,6 +29,7 @@ commands:
   eval       measure labeling against a labeled trial
   synth      write the built-in synthetic subject
   run        the whole distributed pipeline on this machine, scored against the truth
+  bench      benchmarks: table1 (the original's Table 1 here), pipeline (rates, floor)
 
 Run `mocap <command> --help` for the options of one command.
 Exit codes: 0 success, 1 failure (bad file, model or data), 2 bad command line.
@@ -263,10 +265,17 @@ int run(int argc, const char* const* argv, std::ostream& out, std::ostream& err)
       {"eval", kEvalHelp, {"model", "trial", "frames"}, {"json", "progress"}, eval_command, true},
       {"run",
        kRunHelp,
-       {"model", "replay", "rate", "frames", "duration", "searchers", "deadline-ms"},
+       {"model", "replay", "rate", "frames", "duration", "searchers", "deadline-ms", "logs",
+        "latency-out"},
        {"loop", "json", "quiet"},
        run_command,
        true},
+      {"bench",
+       kBenchHelp,
+       {"model", "trial", "duration", "rates", "sustain", "sustain-duration"},
+       {"json"},
+       bench_command,
+       false},
       {"synth",
        kSynthHelp,
        {"output", "frames", "rate", "model-out"},
@@ -290,7 +299,7 @@ int run(int argc, const char* const* argv, std::ostream& out, std::ostream& err)
     const Args args(argc, expanded.data(), 2,
                     it->perturb ? with(it->options, perturbation_options()) : it->options,
                     it->flags);
-    if (!args.positional().empty()) {
+    if (!args.positional().empty() && command != "bench") {
       throw UsageError("unexpected argument \"" + args.positional().front() + "\"");
     }
     return it->run(args, out);

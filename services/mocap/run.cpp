@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <ostream>
@@ -37,6 +38,7 @@ and ends with a summary; Ctrl-C stops everything.
   --deadline-ms MS    the selector's deadline after each cloud (default 5)
   --logs DIR          write each service's log to DIR/<service>.log (default: a temporary
                       directory, removed at the end unless a service failed)
+  --latency-out FILE  also write every frame's latency to FILE (JSON, for the plots)
   --json              print the summary as one JSON object on stdout
   --quiet             no live progress
 )";
@@ -72,9 +74,17 @@ nlohmann::json summary_of(const ChildProcess& child) {
   return nlohmann::json::object();
 }
 
+nlohmann::json stats(const std::vector<double>& v) {
+  double sum = 0;
+  for (double x : v) sum += x;
+  return {{"mean", v.empty() ? 0 : sum / double(v.size())},
+          {"p50", percentile(v, 0.5)},
+          {"p99", percentile(v, 0.99)}};
+}
+
 }  // namespace
 
-int run_command(const Args& args, std::ostream& out) {
+nlohmann::json run_pipeline(const Args& args) {
   net::StopSignal::install();
   Config config;
   if (auto m = args.get("model")) config.model = *m;
@@ -174,7 +184,8 @@ int run_command(const Args& args, std::ostream& out) {
   double self_end = self_start;
 
   Scorer scorer(model);
-  std::vector<double> latency, hop_ingest, hop_label, hop_deliver;
+  std::vector<double> latency, hop_ingest, hop_label, hop_deliver, stage_search, stage_select,
+      stage_communication;
   std::uint64_t received = 0, labeled_frames_with_truth = 0;
   const std::vector<Vec3> no_removed;
   auto last_progress = std::chrono::steady_clock::now();
@@ -196,6 +207,9 @@ int run_command(const Args& args, std::ostream& out) {
       hop_ingest.push_back(double(h.cloud_send_ns - h.capture_ns) / 1000.0);
       hop_label.push_back(double(h.publish_ns - h.cloud_send_ns) / 1000.0);
       hop_deliver.push_back(double(f->received_ns - h.publish_ns) / 1000.0);
+      stage_search.push_back(h.search_us);
+      stage_select.push_back(h.select_us);
+      stage_communication.push_back(f->latency_us() - h.search_us - h.select_us);
       if (!f->message.truth.empty()) {
         ++labeled_frames_with_truth;
         scorer.add(f->labeling(), f->message.truth, no_removed, f->message.header.search_us);
@@ -270,7 +284,12 @@ int run_command(const Args& args, std::ostream& out) {
         {"selector", cpu_selector * per_frame},
         {"subscriber", cpu_self * per_frame},
         {"total", (cpu_ingest + cpu_searchers + cpu_selector + cpu_self) * per_frame}}},
+      {"stage_us",
+       {{"search", stats(stage_search)},
+        {"select", stats(stage_select)},
+        {"communication", stats(stage_communication)}}},
       {"logs", temporary_logs && !failed ? "" : logs},
+      {"failed", failed},
       {"searcher_processes", searchers},
       {"subscriber_gaps", sub.stats().gaps},
       {"interrupted", interrupted},
@@ -280,6 +299,19 @@ int run_command(const Args& args, std::ostream& out) {
   for (auto& p : searcher_procs) processes.push_back(summary_of(*p));
   processes.push_back(selector_summary);
   s["processes"] = processes;
+  if (auto file = args.get("latency-out")) {
+    std::ofstream f(*file);
+    f << nlohmann::json(
+             {{"label", args.get_or("latency-label", "pipeline")}, {"latency_us", latency}})
+             .dump()
+      << "\n";
+    if (!f) throw FileError(*file, "write failed");
+  }
+  return s;
+}
+
+int run_command(const Args& args, std::ostream& out) {
+  const nlohmann::json s = run_pipeline(args);
   if (args.flag("json")) {
     out << s.dump() << "\n";
   } else {
@@ -289,19 +321,20 @@ int run_command(const Args& args, std::ostream& out) {
                   "partial %llu)\n"
                   "accuracy %.4f  wrong_rate %.5f  (%llu visible markers scored)\n"
                   "latency capture -> subscriber: p50 %.0f us  p99 %.0f us  max %.0f us\n",
-                  static_cast<unsigned long long>(offered),
+                  static_cast<unsigned long long>(s["frames_offered"].get<std::uint64_t>()),
                   static_cast<unsigned long long>(s["frames_published"].get<std::uint64_t>()),
-                  static_cast<unsigned long long>(received),
+                  static_cast<unsigned long long>(s["frames_received"].get<std::uint64_t>()),
                   static_cast<unsigned long long>(s["frames_lost"].get<std::uint64_t>()),
                   static_cast<unsigned long long>(s["frames_complete"].get<std::uint64_t>()),
                   static_cast<unsigned long long>(s["frames_partial"].get<std::uint64_t>()),
-                  r.accuracy(), r.wrong_rate(), static_cast<unsigned long long>(r.visible),
+                  s["accuracy"].get<double>(), s["wrong_rate"].get<double>(),
+                  static_cast<unsigned long long>(s["visible"].get<std::size_t>()),
                   s["latency_us_p50"].get<double>(), s["latency_us_p99"].get<double>(),
                   s["latency_us_max"].get<double>());
     out << line;
   }
-  if (failed) return 1;
-  return interrupted ? 130 : 0;
+  if (s["failed"].get<bool>()) return 1;
+  return s["interrupted"].get<bool>() ? 130 : 0;
 }
 
 }  // namespace mocap::tool

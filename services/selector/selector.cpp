@@ -211,7 +211,7 @@ void Selector::on_cloud(zmq::message_t& msg) {
 }
 
 bool Selector::apply_batch(Pending& p, const fb::CandidateBatch& batch) {
-  if (wire::read_candidates(batch, model_, p.cloud.points.size(), p.sets, touched_, detail_) !=
+  if (wire::read_candidates(batch, model_, p.cloud.points, p.sets, touched_, detail_) !=
       wire::Rejection::none) {
     ++counters_.invalid;
     invalid_log_.hit("candidates: " + detail_);

@@ -128,7 +128,7 @@ TEST_CASE("candidate sets cross the wire bit for bit and are checked against the
   std::vector<CandidateSet> back(f.model.parts.size());
   std::vector<int> touched;
   std::string detail;
-  REQUIRE(wire::read_candidates(batch, f.model, f.points.size(), back, touched, detail) ==
+  REQUIRE(wire::read_candidates(batch, f.model, f.points, back, touched, detail) ==
           wire::Rejection::none);
   CHECK(touched.size() == sets.size());
   for (std::size_t p = 0; p < sets.size(); ++p) {
@@ -142,7 +142,8 @@ TEST_CASE("candidate sets cross the wire bit for bit and are checked against the
   }
   SUBCASE("a point index beyond the cloud is bad content and leaves the sets as they were") {
     back[0].clear();
-    CHECK(wire::read_candidates(batch, f.model, 2, back, touched, detail) ==
+    const std::vector<Vec3> two(f.points.begin(), f.points.begin() + 2);
+    CHECK(wire::read_candidates(batch, f.model, two, back, touched, detail) ==
           wire::Rejection::bad_content);
     CHECK(back[0].empty());
   }

@@ -124,11 +124,12 @@ Rejection read_cloud(const fb::MarkerCloud& in, CloudMessage& out, std::size_t m
                      std::string& detail);
 
 /// Copies a verified batch into `sets` (indexed by part; only the parts in the batch are
-/// touched; `touched` lists them). Every candidate is checked against the model and the cloud's
-/// point count: slot counts, point indices in range, finite numbers.
-Rejection read_candidates(const fb::CandidateBatch& in, const Model& model, std::size_t point_count,
-                          std::vector<CandidateSet>& sets, std::vector<int>& touched,
-                          std::string& detail);
+/// touched; `touched` lists them). Every candidate is checked against the model and the cloud:
+/// slot counts, point indices in range, one estimated position per unseen marker, finite
+/// numbers. A seen marker's position is its point of `cloud`.
+Rejection read_candidates(const fb::CandidateBatch& in, const Model& model,
+                          const std::vector<Vec3>& cloud, std::vector<CandidateSet>& sets,
+                          std::vector<int>& touched, std::string& detail);
 BatchHeader read_batch_header(const fb::CandidateBatch& in);
 
 /// Copies a verified labeled frame; checks it against the model description the client holds.

@@ -1,0 +1,14 @@
+#pragma once
+
+#include <iosfwd>
+
+#include "mocap/args.hpp"
+
+namespace mocap::tool {
+
+extern const char* const kBenchHelp;
+
+/// `mocap bench table1` and `mocap bench pipeline`: the benchmarks of the README's results.
+int bench_command(const Args& args, std::ostream& out);
+
+}  // namespace mocap::tool
