@@ -20,7 +20,8 @@ constexpr const char* kName = "mocap-ingest";
 constexpr const char* kUsage =
     R"(usage: mocap-ingest [--synth | --replay FILE | --listen ENDPOINT] [options]
 
-Publishes marker clouds (PUB on clouds_bind). Sources:
+Publishes marker clouds (PUB on clouds_bind, for the searchers) and pushes each to the selector
+(candidates_connect). Sources:
   --synth             the built-in synthetic subject, walking (the default)
   --replay FILE       a TRC or C3D file: labels stripped, points shuffled per frame
   --listen ENDPOINT   live input: a PULL socket a camera bridge pushes MarkerClouds into
@@ -38,6 +39,22 @@ Replay and synth:
 
 struct Counters {
   std::uint64_t sent = 0, live_received = 0, live_invalid = 0, live_gaps = 0;
+  std::uint64_t selector_dropped = 0;
+};
+
+/// Where each cloud goes: the searchers subscribe to the PUB; the selector gets its copy on the
+/// PUSH into its PULL, the socket its candidate sets arrive on, so that it waits on one socket.
+struct Outputs {
+  zmq::socket_t& pub;
+  zmq::socket_t& selector;
+  Counters& counters;
+  void send(const wire::Encoder::Bytes& bytes) {
+    pub.send(zmq::const_buffer(bytes.data, bytes.size), zmq::send_flags::dontwait);
+    if (!selector.send(zmq::const_buffer(bytes.data, bytes.size), zmq::send_flags::dontwait)) {
+      ++counters.selector_dropped;
+    }
+    ++counters.sent;
+  }
 };
 
 /// Frames to replay: the trial with the true model marker of each of its columns.
@@ -67,8 +84,8 @@ Source make_source(const Args& args, const Model& model) {
   return s;
 }
 
-int relay_live(const Config& config, zmq::context_t& ctx, zmq::socket_t& pub, wire::Encoder& enc,
-               const Args& args) {
+int relay_live(const Config& config, zmq::context_t& ctx, zmq::socket_t& pub,
+               zmq::socket_t& selector, wire::Encoder& enc, const Args& args) {
   const std::string endpoint = args.get_or("listen", config.input_bind);
   zmq::socket_t pull = net::open_socket(ctx, zmq::socket_type::pull, config.sockets);
   pull.bind(endpoint);
@@ -77,6 +94,7 @@ int relay_live(const Config& config, zmq::context_t& ctx, zmq::socket_t& pub, wi
                              {"clouds", net::bound_endpoint(pub)},
                              {"input", net::bound_endpoint(pull)}});
   Counters counters;
+  Outputs outputs{pub, selector, counters};
   net::SequenceTracker sequences;
   net::BurstLog invalid(kName, "invalid_input");
   wire::CloudMessage cloud;
@@ -107,16 +125,15 @@ int relay_live(const Config& config, zmq::context_t& ctx, zmq::socket_t& pub, wi
       const std::int64_t now = net::now_ns();
       if (cloud.capture_ns == 0) cloud.capture_ns = now;
       cloud.send_ns = now;
-      const auto bytes = enc.cloud(cloud);
-      pub.send(zmq::const_buffer(bytes.data, bytes.size), zmq::send_flags::dontwait);
-      ++counters.sent;
+      outputs.send(enc.cloud(cloud));
     }
   }
   net::print_event("summary", {{"service", kName},
                                {"sent", counters.sent},
                                {"live_received", counters.live_received},
                                {"live_invalid", counters.live_invalid},
-                               {"live_gaps", counters.live_gaps}});
+                               {"live_gaps", counters.live_gaps},
+                               {"selector_dropped", counters.selector_dropped}});
   return 0;
 }
 
@@ -134,7 +151,8 @@ int drain_subscriptions(zmq::socket_t& xpub) {
   return delta;
 }
 
-int replay(const Config& config, const Args& args, zmq::socket_t& pub, wire::Encoder& enc) {
+int replay(const Config& config, const Args& args, zmq::socket_t& pub, zmq::socket_t& selector,
+           wire::Encoder& enc) {
   const Model model = net::load_service_model(config);
   const Source source = make_source(args, model);
   const double rate =
@@ -173,6 +191,7 @@ int replay(const Config& config, const Args& args, zmq::socket_t& pub, wire::Enc
             {"subscribers", std::to_string(subscribers)}});
 
   Counters counters;
+  Outputs outputs{pub, selector, counters};
   wire::CloudMessage cloud;
   cloud.stream = net::random_id();
   PerturbedFrame frame;
@@ -212,15 +231,15 @@ int replay(const Config& config, const Args& args, zmq::socket_t& pub, wire::Enc
     }
     cloud.capture_ns = net::now_ns();
     cloud.send_ns = net::now_ns();
-    const auto bytes = enc.cloud(cloud);
-    pub.send(zmq::const_buffer(bytes.data, bytes.size), zmq::send_flags::dontwait);
-    ++counters.sent;
+    outputs.send(enc.cloud(cloud));
     ++f;
   }
 stopped:
   net::log(kName, "stopped", {{"sent", std::to_string(counters.sent)}});
-  net::print_event("summary",
-                   {{"service", kName}, {"sent", counters.sent}, {"stream", cloud.stream}});
+  net::print_event("summary", {{"service", kName},
+                               {"sent", counters.sent},
+                               {"selector_dropped", counters.selector_dropped},
+                               {"stream", cloud.stream}});
   return 0;
 }
 
@@ -244,11 +263,18 @@ int main(int argc, const char* const* argv) {
     pub.set(zmq::sockopt::xpub_verboser, 1);
     pub.bind(config.clouds_bind);
     net::log(kName, "bound", {{"socket", "clouds"}, {"endpoint", net::bound_endpoint(pub)}});
+    zmq::socket_t selector = net::open_socket(ctx, zmq::socket_type::push, config.sockets);
+    const bool connected = net::connect_and_wait(ctx, selector, config.candidates_connect,
+                                                 std::chrono::milliseconds(2000));
+    net::log(kName, connected ? "selector_connected" : "selector_not_yet_connected",
+             {{"endpoint", config.candidates_connect}});
     wire::Encoder enc(net::random_id());
     const bool live = args.has("listen") ||
                       (!config.input_bind.empty() && !args.has("replay") && !args.flag("synth"));
-    const int rc = live ? relay_live(config, ctx, pub, enc, args) : replay(config, args, pub, enc);
+    const int rc = live ? relay_live(config, ctx, pub, selector, enc, args)
+                        : replay(config, args, pub, selector, enc);
     pub.close();
+    selector.close();
     ctx.shutdown();
     return rc;
   });

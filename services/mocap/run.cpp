@@ -150,7 +150,7 @@ nlohmann::json run_pipeline(const Args& args) {
   }
   for (auto& s : searcher_procs) wait_ready(*s, "mocap-searcher");
 
-  std::vector<std::string> ingest_args = {"--wait-subscribers", std::to_string(searchers + 1)};
+  std::vector<std::string> ingest_args = {"--wait-subscribers", std::to_string(searchers)};
   for (const char* key : {"replay", "rate", "frames", "duration"}) {
     if (auto v = args.get(key)) {
       ingest_args.push_back(std::string("--") + key);

@@ -18,7 +18,7 @@ constexpr const char* kName = "mocap-selector";
 
 constexpr const char* kUsage = R"(usage: mocap-selector [options]
 
-Subscribes to the marker clouds (clouds_connect) and pulls the searchers' candidate sets
+Pulls the marker clouds (pushed by the ingest) and the searchers' candidate sets on one socket
 (candidates_bind). A frame is complete when every part's set has arrived; at deadline_ms after
 its cloud it is published with what arrived, the missing parts marked. Frames are published once
 each and in order (frames_bind, with the model description for every subscriber that joins and
@@ -83,6 +83,8 @@ class Selector {
  private:
   void on_cloud(zmq::message_t& msg);
   void on_batch(zmq::message_t& msg);
+  /// A message on the PULL: a cloud from the ingest or a batch from a searcher.
+  void on_message(zmq::message_t& msg);
   /// Files a verified batch under its frame (or keeps it until its stream's first cloud).
   void route_batch(zmq::message_t& msg, const fb::CandidateBatch& batch);
   /// Decodes a batch into its frame; false (counted) when it is bad.
@@ -142,14 +144,22 @@ Pending* Selector::find_or_add(std::uint64_t frame) {
   return pending_.insert(it, std::move(p))->get();
 }
 
+void Selector::on_message(zmq::message_t& msg) {
+  const wire::Received r = wire::open(msg.data(), msg.size());
+  if (r.type() == fb::Body::MarkerCloud) {
+    on_cloud(msg);
+  } else if (r.type() == fb::Body::CandidateBatch) {
+    on_batch(msg);
+  } else {
+    ++counters_.invalid;
+    invalid_log_.hit(r.detail.empty() ? std::string("neither a cloud nor a candidate batch")
+                                      : r.detail);
+  }
+}
+
 void Selector::on_cloud(zmq::message_t& msg) {
   ++counters_.clouds;
   const wire::Received r = wire::open(msg.data(), msg.size());
-  if (r.rejection != wire::Rejection::none || r.type() != fb::Body::MarkerCloud) {
-    ++counters_.invalid;
-    invalid_log_.hit("cloud: " + (r.detail.empty() ? std::string("not a MarkerCloud") : r.detail));
-    return;
-  }
   const fb::MarkerCloud& in = *r.envelope->body_as_MarkerCloud();
   counters_.cloud_gaps += cloud_seq_.seen(r.origin().sender, r.origin().sequence);
   if (!have_stream_ || in.stream() != stream_) {
@@ -230,12 +240,6 @@ bool Selector::apply_batch(Pending& p, const fb::CandidateBatch& batch) {
 void Selector::on_batch(zmq::message_t& msg) {
   ++counters_.batches;
   const wire::Received r = wire::open(msg.data(), msg.size());
-  if (r.rejection != wire::Rejection::none || r.type() != fb::Body::CandidateBatch) {
-    ++counters_.invalid;
-    invalid_log_.hit("batch: " +
-                     (r.detail.empty() ? std::string("not a CandidateBatch") : r.detail));
-    return;
-  }
   const fb::CandidateBatch& batch = *r.envelope->body_as_CandidateBatch();
   counters_.batch_gaps += batch_seq_.seen(r.origin().sender, r.origin().sequence);
   if (batch.model_id() != model_id_) {
@@ -374,20 +378,16 @@ int Selector::run() {
   zmq::socket_t updates = net::open_socket(ctx, zmq::socket_type::pub, config_.sockets);
   updates.bind(config_.updates_bind);
   updates_ = &updates;
-  zmq::socket_t sub = net::open_socket(ctx, zmq::socket_type::sub, config_.sockets);
-  sub.set(zmq::sockopt::subscribe, "");
-  sub.connect(config_.clouds_connect);
   net::log(kName, "bound",
            {{"candidates", net::bound_endpoint(pull)},
             {"frames", net::bound_endpoint(pub)},
             {"updates", net::bound_endpoint(updates)},
-            {"clouds", config_.clouds_connect},
             {"deadline_ms", std::to_string(config_.deadline_ms)}});
   net::print_event("ready", {{"service", kName},
                              {"candidates", net::bound_endpoint(pull)},
                              {"frames", net::bound_endpoint(pub)},
                              {"updates", net::bound_endpoint(updates)}});
-  net::Poller poller({&sub, &pull, &pub});
+  net::Poller poller({&pull, &pub});
   zmq::message_t msg;
   for (;;) {
     auto now = Clock::now();
@@ -398,17 +398,13 @@ int Selector::run() {
                            std::chrono::milliseconds(0), timeout);
     }
     if (!poller.wait(timeout)) break;
-    // Clouds first, so that a frame's sets find their cloud.
     if (poller.readable(0)) {
-      while (sub.recv(msg, zmq::recv_flags::dontwait)) on_cloud(msg);
-    }
-    if (poller.readable(1)) {
       while (pull.recv(msg, zmq::recv_flags::dontwait)) {
-        on_batch(msg);
+        on_message(msg);
         flush(Clock::now());
       }
     }
-    if (poller.readable(2)) {
+    if (poller.readable(1)) {
       bool joined = false;
       while (pub.recv(msg, zmq::recv_flags::dontwait)) {
         if (msg.size() >= 1 && static_cast<const std::uint8_t*>(msg.data())[0] == 1) joined = true;
@@ -424,7 +420,6 @@ int Selector::run() {
   }
   net::log(kName, "stopped", {{"published", std::to_string(counters_.published)}});
   net::print_event("summary", summary());
-  sub.close();
   pull.close();
   pub.close();
   updates.close();

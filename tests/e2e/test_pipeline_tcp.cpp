@@ -146,11 +146,11 @@ TEST_CASE("hamner replayed through eleven-plus searcher processes is labeled as 
         ep.args("mocap-searcher", model_path, {"--part", part.name})));
   }
   for (auto& s : searchers) REQUIRE(!event(*s, "ready", seconds(10)).is_null());
-  // Searchers and the selector subscribe to the clouds; the subscriber to the selector, which
-  // has been up since before it started.
+  // The searchers subscribe to the clouds (the selector gets them pushed); the subscriber to
+  // the selector, which has been up since before it started.
   ChildProcess ingest(ep.args("mocap-ingest", model_path,
                               {"--replay", data("hamner_running.trc"), "--rate", "240",
-                               "--wait-subscribers", std::to_string(searchers.size() + 1)}));
+                               "--wait-subscribers", std::to_string(searchers.size())}));
   REQUIRE(!event(ingest, "ready", seconds(10)).is_null());
 
   REQUIRE(ingest.wait(seconds(60)) == 0);
