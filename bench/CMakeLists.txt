@@ -9,3 +9,8 @@ target_compile_definitions(bench_engine PRIVATE MOCAP_DATA_DIR="${PROJECT_SOURCE
 
 add_executable(bench_floor zmq_floor.cpp)
 target_link_libraries(bench_floor PRIVATE mocap::net mocap_warnings)
+
+# Growth of labeling time with the scene: 1..8 subjects (48..384 markers), per stage, with
+# accuracy; figures and --json for bench/plots/plot.sh.
+add_executable(bench_scaling bench_scaling.cpp)
+target_link_libraries(bench_scaling PRIVATE mocap::common mocap_warnings)

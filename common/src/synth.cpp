@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <array>
+#include <cctype>
 #include <cmath>
 #include <limits>
 #include <random>
@@ -346,7 +347,15 @@ struct Subject {
   double sway_phase_ap = 0, sway_phase_ml = 0;
 };
 
-Subject draw_subject(std::uint64_t seed, std::uint64_t body) {
+/// The body's overall size as `draw_subject` draws it: the first number of the body's stream.
+double drawn_height(std::uint64_t body) {
+  std::mt19937_64 rng(body);
+  return uniform(rng, 0.97, 1.03);
+}
+
+/// `height` > 0 replaces the drawn overall size (a crowd sets sizes apart on purpose); the
+/// proportions are still drawn from `body`.
+Subject draw_subject(std::uint64_t seed, std::uint64_t body, double height_override = 0) {
   std::mt19937_64 rng(seed);
   Subject s;
   s.phase = uniform(rng, 0, 1);
@@ -359,7 +368,8 @@ Subject draw_subject(std::uint64_t seed, std::uint64_t body) {
   // margins between the parts' triangles hold for every seed. The body has its own seed: one
   // calibrated subject walks many different trials.
   rng.seed(body);
-  const double height = uniform(rng, 0.97, 1.03);
+  const double drawn = uniform(rng, 0.97, 1.03);
+  const double height = height_override > 0 ? height_override : drawn;
   const double girth = height * uniform(rng, 0.98, 1.02);
   const double trunk = height * uniform(rng, 0.99, 1.01);
   const double arms = height * uniform(rng, 0.99, 1.01);
@@ -567,12 +577,22 @@ void emit(const Skeleton& skeleton, const std::vector<MarkerDef>& markers, const
   }
 }
 
-}  // namespace
+/// Moves every marker by up to `mm` along each axis of its part frame, drawn from the body's
+/// seed: where this subject happened to stick its markers.
+void displace(std::vector<MarkerDef>& markers, std::uint64_t body, double mm) {
+  std::mt19937_64 rng(body * 0x9e3779b97f4a7c15ULL + 0x632be59bd9b4e019ULL);
+  for (MarkerDef& m : markers) {
+    const double dx = uniform(rng, -mm, mm), dy = uniform(rng, -mm, mm);
+    m.local = m.local + Vec3{dx, dy, uniform(rng, -mm, mm)};
+  }
+}
 
-Trial generate(const Options& options) {
+/// One subject's trial; `height` as in draw_subject, `placement_mm` as in displace (0: none).
+Trial generate_subject(const Options& options, double height, double placement_mm) {
   if (!(options.rate_hz > 0)) throw Error("synth: rate_hz must be positive");
-  const Subject subject = draw_subject(options.seed, options.subject);
-  const std::vector<MarkerDef> markers = build_markers(kLayout);
+  const Subject subject = draw_subject(options.seed, options.subject, height);
+  std::vector<MarkerDef> markers = build_markers(kLayout);
+  if (placement_mm > 0) displace(markers, options.subject, placement_mm);
 
   Trial trial;
   for (const MarkerDef& m : markers) trial.labels.push_back(m.label);
@@ -624,6 +644,10 @@ Trial generate(const Options& options) {
   return trial;
 }
 
+}  // namespace
+
+Trial generate(const Options& options) { return generate_subject(options, 0, 0); }
+
 PartsSpec parts() {
   const std::vector<MarkerDef> markers = build_markers(kLayout);
   PartsSpec spec;
@@ -635,6 +659,176 @@ PartsSpec parts() {
     }
     if (kLinks[part] != nullptr) p.links.emplace_back(kLinks[part]);
     spec.parts.push_back(std::move(p));
+  }
+  return spec;
+}
+
+// ---------------------------------------------------------------------------------------------
+// The crowd.
+
+namespace {
+
+constexpr std::uint64_t kSubjectSeedStride = 7919;
+constexpr std::uint64_t kPropSeedStride = 104729;
+
+/// The prop: an asymmetric, non-planar box of 5 markers (mm, about its own corner); all ten
+/// distances are 119..221 mm and differ, so it has no symmetry a search could flip.
+constexpr std::array<Vec3, 5> kPropShape = {
+    {{0, 0, 0}, {210, 0, 0}, {40, 140, 0}, {150, 95, 60}, {70, 30, 120}}};
+constexpr std::array<const char*, 5> kPropLabels = {"A", "B", "C", "D", "E"};
+
+double prop_scale(std::size_t j) { return 1 + 0.25 * static_cast<double>(j - 1); }
+
+void check_counts(std::size_t subjects, std::size_t props) {
+  if (subjects < 1 || subjects > kMaxCrowdSubjects) {
+    throw Error("synth crowd: subjects must be 1.." + std::to_string(kMaxCrowdSubjects));
+  }
+  if (props > kMaxCrowdProps) {
+    throw Error("synth crowd: props must be 0.." + std::to_string(kMaxCrowdProps));
+  }
+}
+
+/// Prop j carried around its region (centre near the origin) or at rest on a table.
+Trial prop_trial(const CrowdOptions& options, std::size_t j) {
+  std::mt19937_64 rng(options.seed + kPropSeedStride * j);
+  const double phase_x = uniform(rng, 0, 2 * kPi), phase_y = uniform(rng, 0, 2 * kPi);
+  const double phase_z = uniform(rng, 0, 2 * kPi), phase_turn = uniform(rng, 0, 360);
+  const double scale = prop_scale(j);
+  Vec3 centroid{};
+  for (const Vec3& p : kPropShape) centroid = centroid + p / 5.0;
+  Trial trial;
+  for (const char* label : kPropLabels) trial.labels.push_back(label);
+  trial.rate_hz = options.rate_hz;
+  trial.first_frame = 1;
+  trial.samples.reserve(options.frames * kPropShape.size());
+  for (std::size_t i = 0; i < options.frames; ++i) {
+    const double t = static_cast<double>(i) / options.rate_hz;
+    Frame f{rot_z(phase_turn), {0, 0, 800}};
+    if (!options.static_pose) {
+      // Carried about at hand height: a slow Lissajous walk, turning and tilting as it goes.
+      f.origin = {700 * std::sin(2 * kPi * 0.23 * t + phase_x),
+                  500 * std::sin(2 * kPi * 0.31 * t + phase_y),
+                  1100 + 250 * std::sin(2 * kPi * 0.4 * t + phase_z)};
+      f.rotation = multiply(rot_z(phase_turn + 40 * t),
+                            multiply(rot_x(25 * std::sin(2 * kPi * 0.37 * t + phase_y)),
+                                     rot_y(20 * std::sin(2 * kPi * 0.29 * t + phase_z))));
+    }
+    for (const Vec3& p : kPropShape) trial.samples.push_back(f.apply((p - centroid) * scale));
+  }
+  return trial;
+}
+
+struct Footprint {
+  double lo_x, hi_x, lo_y, hi_y;
+};
+
+Footprint footprint(const Trial& trial) {
+  Footprint out{INFINITY, -INFINITY, INFINITY, -INFINITY};
+  for (const Vec3& v : trial.samples) {
+    out.lo_x = std::min(out.lo_x, v.x);
+    out.hi_x = std::max(out.hi_x, v.x);
+    out.lo_y = std::min(out.lo_y, v.y);
+    out.hi_y = std::max(out.hi_y, v.y);
+  }
+  return out;
+}
+
+std::string lower(std::string s) {
+  for (char& c : s) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return s;
+}
+
+}  // namespace
+
+double crowd_size(std::size_t k) {
+  if (k < 1) throw Error("synth crowd: subjects count from 1");
+  // 1, then alternately larger and smaller: 1.05, 0.95, 1.10, 0.90, ...
+  const double step = 0.05 * static_cast<double>(k / 2);
+  return k % 2 == 0 ? 1 + step : 1 - step;
+}
+
+std::string subject_prefix(std::size_t k) { return "S" + std::to_string(k) + ":"; }
+std::string prop_prefix(std::size_t j) { return "P" + std::to_string(j) + ":"; }
+
+Trial crowd(const CrowdOptions& options) {
+  check_counts(options.subjects, options.props);
+  if (!(options.rate_hz > 0)) throw Error("synth: rate_hz must be positive");
+  if (!(options.gap_mm >= 0)) throw Error("synth crowd: gap_mm must not be negative");
+  if (!(options.placement_mm >= 0 && options.placement_mm <= 20)) {
+    throw Error("synth crowd: placement_mm must be in [0, 20]");
+  }
+  // Every member on its own, then moved to its cell.
+  std::vector<Trial> members;
+  std::vector<std::string> prefixes;
+  const double base_height = drawn_height(options.subject);
+  for (std::size_t k = 1; k <= options.subjects; ++k) {
+    Options o;
+    o.frames = options.frames;
+    o.rate_hz = options.rate_hz;
+    o.seed = options.seed + kSubjectSeedStride * (k - 1);
+    o.subject = options.subject + (k - 1);
+    o.static_pose = options.static_pose;
+    // Subject 1 keeps its drawn size and its markers' places, so it is `generate`'s subject.
+    members.push_back(k == 1
+                          ? generate_subject(o, 0, 0)
+                          : generate_subject(o, base_height * crowd_size(k), options.placement_mm));
+    prefixes.push_back(subject_prefix(k));
+  }
+  for (std::size_t j = 1; j <= options.props; ++j) {
+    members.push_back(prop_trial(options, j));
+    prefixes.push_back(prop_prefix(j));
+  }
+  std::vector<Footprint> prints;
+  double cell = 0;
+  for (const Trial& m : members) {
+    prints.push_back(footprint(m));
+    cell = std::max(
+        {cell, prints.back().hi_x - prints.back().lo_x, prints.back().hi_y - prints.back().lo_y});
+  }
+  cell += options.gap_mm;
+  const auto columns = static_cast<std::size_t>(std::ceil(std::sqrt(double(members.size()))));
+
+  Trial out;
+  out.rate_hz = options.rate_hz;
+  out.first_frame = 1;
+  std::vector<Vec3> shift;
+  for (std::size_t i = 0; i < members.size(); ++i) {
+    for (const auto& label : members[i].labels) out.labels.push_back(prefixes[i] + label);
+    const Footprint& p = prints[i];
+    const double cx = cell * (static_cast<double>(i % columns) + 0.5);
+    const double cy = cell * (static_cast<double>(i / columns) + 0.5);
+    shift.push_back({cx - (p.lo_x + p.hi_x) / 2, cy - (p.lo_y + p.hi_y) / 2, 0});
+  }
+  out.samples.reserve(options.frames * out.labels.size());
+  for (std::size_t f = 0; f < options.frames; ++f) {
+    for (std::size_t i = 0; i < members.size(); ++i) {
+      for (std::size_t m = 0; m < members[i].marker_count(); ++m) {
+        out.samples.push_back(members[i].at(f, m) + shift[i]);
+      }
+    }
+  }
+  return out;
+}
+
+PartsSpec crowd_parts(std::size_t subjects, std::size_t props) {
+  check_counts(subjects, props);
+  const PartsSpec one = parts();
+  PartsSpec spec;
+  for (std::size_t k = 1; k <= subjects; ++k) {
+    const std::string prefix = subject_prefix(k), part_prefix = lower(prefix);
+    for (const PartSpec& p : one.parts) {
+      PartSpec q;
+      q.name = part_prefix + p.name;
+      for (const auto& m : p.markers) q.markers.push_back(prefix + m);
+      for (const auto& l : p.links) q.links.push_back(prefix + l);
+      spec.parts.push_back(std::move(q));
+    }
+  }
+  for (std::size_t j = 1; j <= props; ++j) {
+    PartSpec q;
+    q.name = lower(prop_prefix(j)) + "box";
+    for (const char* label : kPropLabels) q.markers.push_back(prop_prefix(j) + label);
+    spec.parts.push_back(std::move(q));
   }
   return spec;
 }

@@ -11,10 +11,13 @@
 #include <limits>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <set>
 #include <string>
 #include <vector>
 
 #include "mocap/error.hpp"
+#include "mocap/labeler.hpp"
+#include "mocap/model.hpp"
 
 using mocap::distance;
 using mocap::PartsSpec;
@@ -347,4 +350,119 @@ TEST_CASE("synth parts: models/synth48.parts.json is the same marker set") {
     CHECK(part.at("markers").get<std::vector<std::string>>() == spec.parts[p].markers);
     CHECK(part.at("links").get<std::vector<std::string>>() == spec.parts[p].links);
   }
+}
+
+// ---------------------------------------------------------------------------------------------
+// The crowd.
+
+namespace {
+
+mocap::synth::CrowdOptions crowd_options(std::size_t subjects, std::size_t props,
+                                         std::size_t frames) {
+  mocap::synth::CrowdOptions o;
+  o.subjects = subjects;
+  o.props = props;
+  o.frames = frames;
+  o.seed = 7;
+  return o;
+}
+
+/// The member (subject or prop) of a crowd label: its prefix.
+std::string member_of(const std::string& label) { return label.substr(0, label.find(':')); }
+
+}  // namespace
+
+TEST_CASE("synth crowd: prefixed labels, each once, in the order of the combined parts") {
+  const Trial trial = mocap::synth::crowd(crowd_options(3, 2, 10));
+  const PartsSpec spec = mocap::synth::crowd_parts(3, 2);
+  CHECK(trial.marker_count() == 3 * 48 + 2 * 5);
+  CHECK(trial.frame_count() == 10);
+  CHECK(std::set<std::string>(trial.labels.begin(), trial.labels.end()).size() ==
+        trial.marker_count());
+  CHECK(spec.labels() == trial.labels);
+  CHECK(spec.parts.size() == 3 * 11 + 2);
+  CHECK_NOTHROW(mocap::validate(spec, "crowd"));
+  CHECK(spec.parts[11].name == "s2:head");
+  CHECK(spec.parts[11].links == std::vector<std::string>{"S2:C7"});
+  CHECK(spec.parts.back().name == "p2:box");
+  CHECK(trial.labels.front() == "S1:Head.Top");
+  CHECK_THROWS_AS(mocap::synth::crowd(crowd_options(0, 0, 10)), mocap::Error);
+  CHECK_THROWS_AS(mocap::synth::crowd(crowd_options(mocap::synth::kMaxCrowdSubjects + 1, 0, 10)),
+                  mocap::Error);
+  CHECK_THROWS_AS(mocap::synth::crowd_parts(1, mocap::synth::kMaxCrowdProps + 1), mocap::Error);
+}
+
+TEST_CASE("synth crowd: subject 1 walks as generate does; sizes differ; members stay apart") {
+  const std::size_t frames = 600;
+  const Trial trial = mocap::synth::crowd(crowd_options(4, 2, frames));
+  mocap::synth::Options one;
+  one.frames = frames;
+  one.seed = 7;
+  const Trial alone = mocap::synth::generate(one);
+  // Subject 1 is `generate`'s subject, moved: the same shape in every frame.
+  const Vec3 shift = trial.at(0, 0) - alone.at(0, 0);
+  double moved = 0;
+  for (std::size_t f = 0; f < frames; f += 50) {
+    for (std::size_t m = 0; m < 48; ++m) {
+      moved = std::max(moved, distance(trial.at(f, m) - shift, alone.at(f, m)));
+    }
+  }
+  CHECK(moved < 1e-6);
+  // Overall sizes 5 % apart: the same marker pair of two subjects differs accordingly.
+  const std::size_t top = 0, knee = Layout().column.at("R.Knee");
+  auto span = [&](std::size_t k) {
+    const std::size_t base = 48 * (k - 1);
+    return distance(trial.at(0, base + top), trial.at(0, base + knee));
+  };
+  for (std::size_t k = 2; k <= 4; ++k) {
+    CAPTURE(k);
+    CHECK(span(k) / span(1) == doctest::Approx(mocap::synth::crowd_size(k)).epsilon(0.02));
+  }
+  // No marker of one member comes within a metre (the gap) of another member's, in any frame.
+  std::vector<std::string> member;
+  for (const auto& label : trial.labels) member.push_back(member_of(label));
+  double closest = std::numeric_limits<double>::infinity();
+  for (std::size_t f = 0; f < frames; f += 10) {
+    for (std::size_t i = 0; i < trial.marker_count(); ++i) {
+      for (std::size_t j = i + 1; j < trial.marker_count(); ++j) {
+        if (member[i] != member[j])
+          closest = std::min(closest, distance(trial.at(f, i), trial.at(f, j)));
+      }
+    }
+  }
+  CHECK(closest > 1000);
+  // Props are rigid and lie above the floor.
+  const std::size_t prop = 4 * 48;
+  CHECK(distance_range(trial, prop, prop + 3) < 1e-6);
+  CHECK(lowest_marker(trial) > 0);
+}
+
+TEST_CASE("synth crowd: the combined model calibrates and labels a clean crowd in one pass") {
+  const mocap::Model model = mocap::synth::crowd_model(3, 1);
+  REQUIRE(model.marker_count() == 3 * 48 + 5);
+  REQUIRE(model.parts.size() == 3 * 11 + 1);
+  const Trial trial = mocap::synth::crowd(crowd_options(3, 1, 60));
+  REQUIRE(trial.labels == model.markers);
+  mocap::Labeler labeler(model);
+  std::size_t visible = 0, correct = 0, wrong = 0;
+  std::vector<Vec3> points;
+  std::vector<int> truth;
+  for (std::size_t f = 0; f < trial.frame_count(); ++f) {
+    // Reversed order, so that nothing can be read from the point order.
+    points.clear();
+    truth.clear();
+    for (std::size_t m = trial.marker_count(); m-- > 0;) {
+      points.push_back(trial.at(f, m));
+      truth.push_back(static_cast<int>(m));
+    }
+    const mocap::Labeling& labeling = labeler.label(points);
+    for (std::size_t m = 0; m < labeling.markers.size(); ++m) {
+      const auto& ml = labeling.markers[m];
+      if (ml.status != mocap::MarkerStatus::observed) continue;
+      (truth[static_cast<std::size_t>(ml.point)] == static_cast<int>(m) ? correct : wrong) += 1;
+    }
+    visible += trial.marker_count();
+  }
+  CHECK(wrong == 0);
+  CHECK(double(correct) / double(visible) >= 0.999);
 }
