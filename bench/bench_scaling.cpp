@@ -41,7 +41,8 @@ constexpr const char* kUsage = R"(usage: bench_scaling [options]
   --seed N            motion and perturbation seed (default 7)
   --placement-mm P    subjects 2..K wear their markers up to P mm off the nominal places
                       (default 10; 0: subjects differ by their sizes only)
-  --repeat N          passes over the frames; the times are the fastest pass's (default 3)
+  --repeat N          passes over the frames; per frame and stage the lowest time is kept
+                      (default 5; the first pass is also reported as it came)
   --mode M            crowd, clutter or both (default both)
   --latency-dir DIR   also write DIR/latency_<mode>_<K>.json: {"latency_us": [...], "label"}
   --json              print one JSON document instead of the tables
@@ -79,13 +80,22 @@ double thread_cpu_us() {
   return double(ts.tv_sec) * 1e6 + double(ts.tv_nsec) * 1e-3;
 }
 
-/// One pass over the frames: wall-clock time of Labeler::label, its stages, and CPU time.
+/// Per timed frame: wall-clock time of Labeler::label, its stages, and CPU time.
 struct Pass {
   std::vector<double> whole, cpu, table, search, select;
-  double mean() const {
-    double sum = 0;
-    for (double x : whole) sum += x;
-    return whole.empty() ? 0 : sum / double(whole.size());
+
+  /// Keeps, frame by frame and stage by stage, the lowest time of this pass and `other`: every
+  /// pass does the same work on the same frames, so what is above the lowest is the machine's
+  /// other users (a shared 2-core machine can double the times), not the labeling.
+  void keep_lowest(const Pass& other) {
+    auto low = [](std::vector<double>& a, const std::vector<double>& b) {
+      for (std::size_t i = 0; i < a.size() && i < b.size(); ++i) a[i] = std::min(a[i], b[i]);
+    };
+    low(whole, other.whole);
+    low(cpu, other.cpu);
+    low(table, other.table);
+    low(search, other.search);
+    low(select, other.select);
   }
 };
 
@@ -94,10 +104,11 @@ struct Row {
   std::size_t model_markers = 0;            ///< markers the model labels
   std::size_t scene_markers = 0;            ///< markers in the scene (the crowd's, all subjects)
   double points_mean = 0;                   ///< points per frame, ghosts included
-  Times frame, cpu, table, search, select;  ///< from the least disturbed pass
+  Times frame, cpu, table, search, select;  ///< per frame the lowest of the passes
   double accuracy = 0, wrong_rate = 0;
   std::size_t frames = 0;
-  std::vector<double> frame_us;  ///< per timed frame, for the latency file
+  Times first_pass;              ///< the first pass's wall-clock times, as they came
+  std::vector<double> frame_us;  ///< per timed frame of the first pass, for the latency file
 };
 
 struct Settings {
@@ -107,7 +118,7 @@ struct Settings {
   double occlude = 0;
   double noise_mm = 0;
   std::uint64_t seed = 7;
-  std::size_t repeat = 3;
+  std::size_t repeat = 5;
   double placement_mm = synth::CrowdOptions{}.placement_mm;
 };
 
@@ -132,8 +143,8 @@ std::vector<std::size_t> members_of(const Trial& trial, std::size_t& count) {
 /// Labels `subjects` subjects (plus props) with `model`; the model may hold all of them (crowd)
 /// or only subject 1 (clutter: the other subjects' markers count as ghosts for the score). The
 /// perturbed frames are made once; every pass labels them with a fresh Labeler, the accuracy is
-/// the first pass's (every pass labels alike) and the times are the pass with the lowest mean, the
-/// one the other users of a shared machine disturbed least.
+/// the first pass's (every pass labels alike) and the times are, frame by frame and stage by stage,
+/// the lowest of the passes (see Pass::keep_lowest).
 Row run(const Model& model, std::size_t subjects, const Settings& s) {
   synth::CrowdOptions o;
   o.frames = s.frames;
@@ -206,7 +217,7 @@ Row run(const Model& model, std::size_t subjects, const Settings& s) {
 
   const bool warm = frames.size() > 2 * kWarmup;
   Scorer scorer(model);
-  Pass best;
+  Pass best, first;
   double points_sum = 0;
   for (std::size_t pass = 0; pass < s.repeat; ++pass) {
     Labeler labeler(model);
@@ -227,7 +238,12 @@ Row run(const Model& model, std::size_t subjects, const Settings& s) {
       now.search.push_back(labeling.times.search_us);
       now.select.push_back(labeling.times.select_us);
     }
-    if (pass == 0 || now.mean() < best.mean()) best = std::move(now);
+    if (pass == 0) {
+      first = now;
+      best = std::move(now);
+    } else {
+      best.keep_lowest(now);
+    }
   }
   const EvalResult r = scorer.finish();
   Row row;
@@ -237,7 +253,8 @@ Row run(const Model& model, std::size_t subjects, const Settings& s) {
   row.scene_markers = trial.marker_count();
   row.frames = best.whole.size();
   row.points_mean = row.frames ? points_sum / double(row.frames) : 0;
-  row.frame_us = best.whole;
+  row.frame_us = first.whole;
+  row.first_pass = summarise(first.whole);
   row.frame = summarise(best.whole);
   row.cpu = summarise(best.cpu);
   row.table = summarise(best.table);
@@ -315,6 +332,7 @@ nlohmann::json to_json(const Result& r) {
                     {"points_mean", row.points_mean},
                     {"frames_timed", row.frames},
                     {"frame_us", to_json(row.frame)},
+                    {"frame_us_first_pass", to_json(row.first_pass)},
                     {"frame_cpu_us", to_json(row.cpu)},
                     {"table_us", to_json(row.table)},
                     {"search_us", to_json(row.search)},
@@ -341,24 +359,26 @@ nlohmann::json to_json(const Result& r) {
 
 void print_table(const Result& r, const Settings& s) {
   std::printf(
-      "\n%s: %s; %zu frames (first %zu untimed), best of %zu passes; ghosts %.0f %% of "
+      "\n%s: %s; %zu frames (first %zu untimed), lowest of %zu passes per frame; ghosts %.0f %% of "
       "the markers, occlude %.2f, noise %.1f mm, seed %llu\n",
       r.mode.c_str(),
       r.mode == "crowd" ? "one model of every subject" : "subject 1's model in the crowd", s.frames,
       kWarmup, s.repeat, 100 * s.ghosts, s.occlude, s.noise_mm,
       static_cast<unsigned long long>(s.seed));
   std::printf(
-      "us per frame, mean / p99 (cpu: this thread's CPU time; the stages: Labeling::times)\n");
-  std::printf("%8s %7s %6s %6s %19s %10s %17s %17s %17s %9s %7s\n", "subjects", "markers", "model",
-              "points", "frame us", "cpu us", "table us", "search us", "select us", "accuracy",
-              "wrong");
+      "us per frame, mean / p99 (cpu: this thread's CPU time; the stages: Labeling::times; first "
+      "pass: wall clock as it came)\n");
+  std::printf("%8s %7s %6s %6s %19s %10s %17s %17s %17s %19s %9s %7s\n", "subjects", "markers",
+              "model", "points", "frame us", "cpu us", "table us", "search us", "select us",
+              "first pass us", "accuracy", "wrong");
   for (const Row& row : r.rows) {
     std::printf(
         "%8zu %7zu %6zu %6.0f %9.1f /%8.1f %10.1f %8.1f /%7.1f %8.1f /%7.1f %8.1f /%7.1f "
-        "%9.4f %7.4f\n",
+        "%9.1f /%8.1f %9.4f %7.4f\n",
         row.subjects, row.scene_markers, row.model_markers, row.points_mean, row.frame.mean,
         row.frame.p99, row.cpu.mean, row.table.mean, row.table.p99, row.search.mean, row.search.p99,
-        row.select.mean, row.select.p99, row.accuracy, row.wrong_rate);
+        row.select.mean, row.select.p99, row.first_pass.mean, row.first_pass.p99, row.accuracy,
+        row.wrong_rate);
   }
   std::printf(
       "growth exponent e (time ~ markers^e, least squares on log-log of the means): frame "
@@ -415,7 +435,7 @@ int main_impl(int argc, char** argv) {
   s.occlude = args.number("occlude", 0, 0, 0.95);
   s.noise_mm = args.number("noise-mm", 0, 0, 100);
   s.seed = static_cast<std::uint64_t>(args.integer("seed", 7, 0, 1L << 62));
-  s.repeat = static_cast<std::size_t>(args.integer("repeat", 3, 1, 100));
+  s.repeat = static_cast<std::size_t>(args.integer("repeat", 5, 1, 100));
   s.placement_mm = args.number("placement-mm", s.placement_mm, 0, 20);
   const std::string mode = args.get_or("mode", "both");
   if (mode != "crowd" && mode != "clutter" && mode != "both") {
