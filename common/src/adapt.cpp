@@ -163,9 +163,20 @@ const ShapeSnapshot* Adaptation::learn(std::uint64_t frame, const Labeling& labe
       ps.exemplar = now.shape_exemplars.front();
     made_.parts.push_back(std::move(ps));
   }
-  if (made_.parts.empty()) return nullptr;
+  // Made even when nothing was learnt: the searchers then know that nothing more is coming for
+  // this checkpoint and need not wait for it.
   schedule(made_);
   return &made_;
+}
+
+std::uint64_t Adaptation::needed_for(std::uint64_t frame) const {
+  if (!options_.enabled) return 0;
+  const auto every = static_cast<std::uint64_t>(std::max(1, options_.every_frames));
+  const auto lag = static_cast<std::uint64_t>(std::max(1, options_.lag_frames));
+  // Snapshots are made at frames m with (m + 1) % every == 0 and take effect at m + lag.
+  if (frame < every - 1 + lag) return 0;
+  const std::uint64_t m = ((frame - lag + 1) / every) * every - 1;
+  return m + lag;
 }
 
 void Adaptation::schedule(const ShapeSnapshot& snapshot) {

@@ -146,7 +146,8 @@ nlohmann::json run_pipeline(const Args& args) {
       parts += (parts.empty() ? "" : ",") + model.parts[p].name;
     }
     searcher_procs.push_back(
-        start("mocap-searcher", "mocap-searcher-" + std::to_string(s + 1), {"--part", parts}));
+        start("mocap-searcher", "mocap-searcher-" + std::to_string(s + 1),
+              {"--part", parts, "--deadline-ms", std::to_string(deadline_ms)}));
   }
   for (auto& s : searcher_procs) wait_ready(*s, "mocap-searcher");
 

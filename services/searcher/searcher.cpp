@@ -1,6 +1,7 @@
 #include "searcher.hpp"
 
 #include <iostream>
+#include <limits>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
@@ -33,7 +34,7 @@ for several parts on a host with few cores; the selector does not care which pro
 
 struct Counters {
   std::uint64_t received = 0, sent = 0, invalid = 0, dropped = 0, gaps = 0;
-  std::uint64_t shape_updates = 0, late_updates = 0;
+  std::uint64_t shape_updates = 0, late_updates = 0, update_timeouts = 0, skipped_stale = 0;
   double compute_us_total = 0;
 };
 
@@ -99,7 +100,7 @@ int main(int argc, const char* const* argv) {
     double table_length = longest_seed_side(model);
     Adaptation adaptation(model, AdaptOptions{});
     ShapeSnapshot snapshot;
-    std::uint64_t stream = 0, last_frame = 0;
+    std::uint64_t stream = 0, last_frame = 0, received_through = 0;
     DistanceTable table;
     std::vector<CandidateSet> sets(parts.size());
     std::vector<const CandidateSet*> set_ptrs;
@@ -113,6 +114,10 @@ int main(int argc, const char* const* argv) {
     net::SequenceTracker sequences;
     net::BurstLog invalid(kName, "invalid_cloud"), dropped(kName, "send_dropped");
     net::Poller poller({&sub, &updates});
+    std::vector<zmq::message_t> backlog(256);  ///< clouds taken off the socket in one go
+    const auto stale_ns = static_cast<std::int64_t>(config.deadline_ms * 1e6);
+    const auto stale_wait = std::chrono::microseconds(static_cast<long>(config.deadline_ms * 1000));
+    net::BurstLog skipped(kName, "skipped_stale");
     zmq::message_t msg;
     std::string detail;
     auto on_update = [&](zmq::message_t& m) {
@@ -131,7 +136,28 @@ int main(int argc, const char* const* argv) {
       }
       ++counters.shape_updates;
       if (snapshot.effective_frame <= last_frame) ++counters.late_updates;
+      received_through = std::max(received_through, snapshot.effective_frame);
       adaptation.schedule(snapshot);
+    };
+    // A frame is searched with the snapshots due by then (so that every searcher and the
+    // selector use the same shapes); when one has not come yet, wait for it up to the deadline.
+    auto wait_for_snapshot = [&](std::uint64_t frame) {
+      const std::uint64_t need = adaptation.needed_for(frame);
+      if (need <= received_through) return;
+      zmq::pollitem_t item{updates.handle(), 0, ZMQ_POLLIN, 0};
+      const auto give_up = std::chrono::steady_clock::now() + stale_wait;
+      while (received_through < need && !net::StopSignal::requested()) {
+        while (updates.recv(msg, zmq::recv_flags::dontwait)) on_update(msg);
+        if (received_through >= need) break;
+        const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
+            give_up - std::chrono::steady_clock::now());
+        if (left.count() <= 0) {
+          ++counters.update_timeouts;
+          received_through = need;  // one wait per snapshot, not one per frame
+          break;
+        }
+        zmq_poll(&item, 1, static_cast<long>(left.count()));
+      }
     };
     while (poller.wait(std::chrono::milliseconds(1000))) {
       // Updates first: one due for the next cloud must be in place before it is searched.
@@ -139,15 +165,37 @@ int main(int argc, const char* const* argv) {
         while (updates.recv(msg, zmq::recv_flags::dontwait)) on_update(msg);
       }
       if (!poller.readable(0)) continue;
-      while (sub.recv(msg, zmq::recv_flags::dontwait)) {
+      // Take everything queued, then search only the clouds that can still make the selector's
+      // deadline: one older than the newest queued by more than deadline_ms would be published
+      // without this part anyway (overload policy: skip stale frames, never queue them).
+      std::size_t queued = 0;
+      while (queued < backlog.size() && sub.recv(backlog[queued], zmq::recv_flags::dontwait)) {
+        ++queued;
+      }
+      std::int64_t newest = std::numeric_limits<std::int64_t>::min();
+      for (std::size_t q = 0; q < queued; ++q) {
+        const wire::Received r = wire::open(backlog[q].data(), backlog[q].size());
+        if (r.type() == fb::Body::MarkerCloud) {
+          newest = std::max(newest, r.envelope->body_as_MarkerCloud()->capture_ns());
+        }
+      }
+      for (std::size_t q = 0; q < queued; ++q) {
+        const zmq::message_t& cloud_msg = backlog[q];
         const std::int64_t received_ns = net::now_ns();
         ++counters.received;
-        const wire::Received r = wire::open(msg.data(), msg.size());
+        const wire::Received r = wire::open(cloud_msg.data(), cloud_msg.size());
         wire::Rejection why = r.rejection;
         detail = r.detail;
         if (why == wire::Rejection::none && r.type() != fb::Body::MarkerCloud) {
           why = wire::Rejection::wrong_type;
           detail = "expected a MarkerCloud";
+        }
+        if (why == wire::Rejection::none &&
+            r.envelope->body_as_MarkerCloud()->capture_ns() < newest - stale_ns) {
+          ++counters.skipped_stale;
+          skipped.hit(
+              "overloaded: skipped a cloud older than the newest by more than the deadline");
+          continue;
         }
         if (why == wire::Rejection::none) {
           why = wire::read_cloud(*r.envelope->body_as_MarkerCloud(), cloud,
@@ -162,7 +210,9 @@ int main(int argc, const char* const* argv) {
         if (cloud.stream != stream) {
           stream = cloud.stream;  // a new run of the source: back to the calibrated shapes
           adaptation.reset();
+          received_through = 0;
         }
+        wait_for_snapshot(cloud.frame);
         last_frame = cloud.frame;
         const Model& active = adaptation.model_for(cloud.frame);
         if (adaptation.changed()) table_length = longest_seed_side(active);
@@ -198,6 +248,8 @@ int main(int argc, const char* const* argv) {
          {"gaps", counters.gaps},
          {"shape_updates", counters.shape_updates},
          {"late_updates", counters.late_updates},
+         {"skipped_stale", counters.skipped_stale},
+         {"update_timeouts", counters.update_timeouts},
          {"compute_us_mean",
           counters.received ? counters.compute_us_total / double(counters.received) : 0}});
     sub.close();

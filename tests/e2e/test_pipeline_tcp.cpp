@@ -143,7 +143,7 @@ TEST_CASE("hamner replayed through eleven-plus searcher processes is labeled as 
   std::vector<std::unique_ptr<ChildProcess>> searchers;
   for (const auto& part : model.parts) {
     searchers.push_back(std::make_unique<ChildProcess>(
-        ep.args("mocap-searcher", model_path, {"--part", part.name})));
+        ep.args("mocap-searcher", model_path, {"--part", part.name, "--deadline-ms", "5000"})));
   }
   for (auto& s : searchers) REQUIRE(!event(*s, "ready", seconds(10)).is_null());
   // The searchers subscribe to the clouds (the selector gets them pushed); the subscriber to
@@ -203,8 +203,8 @@ TEST_CASE("late joiners: searchers after the ingest, the subscriber before the s
   std::vector<std::unique_ptr<ChildProcess>> searchers;
   for (const char* parts : {"head,torso,pelvis,r_upper_arm,r_forearm,l_upper_arm",
                             "l_forearm,r_thigh,r_shank,l_thigh,l_shank"}) {
-    searchers.push_back(
-        std::make_unique<ChildProcess>(ep.args("mocap-searcher", model_path, {"--part", parts})));
+    searchers.push_back(std::make_unique<ChildProcess>(
+        ep.args("mocap-searcher", model_path, {"--part", parts, "--deadline-ms", "200"})));
   }
   for (auto& s : searchers) REQUIRE(!event(*s, "ready", seconds(10)).is_null());
   ChildProcess selector(ep.args("mocap-selector", model_path, {"--deadline-ms", "200"}));

@@ -55,12 +55,17 @@ class Adaptation {
   /// True when the last model_for() changed the active model (recompute what depends on it).
   bool changed() const { return changed_; }
   /// Learns from labeled frame `frame`; returns the snapshot made at this frame, if one is due
-  /// (it is also scheduled here). The pointer stays valid until the next call.
+  /// (every `every_frames`, even with no part in it, so that a receiver knows the checkpoint
+  /// passed). It is also scheduled here. The pointer stays valid until the next call.
   const ShapeSnapshot* learn(std::uint64_t frame, const Labeling& labeling,
                              const std::vector<const CandidateSet*>& sets);
   /// A snapshot made elsewhere (a searcher receives the selector's). One whose effective frame
   /// has passed applies at the next model_for().
   void schedule(const ShapeSnapshot& snapshot);
+  /// The effective frame of the last snapshot that labeling `frame` needs (0 when none is due
+  /// yet): a receiver that has not scheduled it may wait for it.
+  std::uint64_t needed_for(std::uint64_t frame) const;
+  const AdaptOptions& options() const { return options_; }
   /// Back to the calibrated shapes; pending snapshots are dropped.
   void reset();
 
