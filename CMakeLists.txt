@@ -12,6 +12,8 @@ endif()
 option(MOCAP_BUILD_TESTS "Build the test suite" ON)
 option(MOCAP_BUILD_BENCHMARKS "Build the benchmarks (Google Benchmark)" ON)
 option(MOCAP_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(MOCAP_TSAN "Build with ThreadSanitizer" OFF)
+option(MOCAP_FUZZ "Build the libFuzzer targets of tests/fuzz (clang only)" OFF)
 
 include(GNUInstallDirs)
 
@@ -29,6 +31,10 @@ if(MOCAP_SANITIZE)
   target_compile_options(mocap_warnings INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer
                                                   -fno-sanitize-recover=all)
   target_link_options(mocap_warnings INTERFACE -fsanitize=address,undefined)
+endif()
+if(MOCAP_TSAN)
+  target_compile_options(mocap_warnings INTERFACE -fsanitize=thread -fno-omit-frame-pointer)
+  target_link_options(mocap_warnings INTERFACE -fsanitize=thread)
 endif()
 
 add_subdirectory(schema)

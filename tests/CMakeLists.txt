@@ -55,3 +55,8 @@ if(MOCAP_BUILD_BENCHMARKS)
     set_tests_properties(bench_scaling_smoke PROPERTIES TIMEOUT 300 LABELS bench)
   endif()
 endif()
+
+# libFuzzer targets and their replay tests: a separate clang build, see tests/fuzz/CMakeLists.txt.
+if(MOCAP_FUZZ)
+  add_subdirectory(fuzz)
+endif()

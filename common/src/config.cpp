@@ -149,7 +149,10 @@ Config load_config(const Args& args) {
   if (auto path = args.get("config")) {
     const nlohmann::json doc = read_json_file(*path);
     if (!doc.is_object()) throw ConfigError("config " + *path + ": not a JSON object");
-    for (const auto& [name, value] : doc.items()) {
+    for (const auto& item : doc.items()) {
+      // Not a structured binding: a lambda cannot capture one before C++20 (clang refuses).
+      const std::string& name = item.key();
+      const nlohmann::json& value = item.value();
       if (!name.empty() && name[0] == '#') continue;  // comments
       const auto& all = keys();
       auto it = std::find_if(all.begin(), all.end(), [&](const Key& k) { return name == k.name; });

@@ -187,6 +187,9 @@ nlohmann::json to_json(const Model& model) {
 
 namespace {
 
+// Calibration keeps this many exemplars at most; a model asking for more is corrupt.
+constexpr std::size_t kMaxExemplars = 100000;
+
 /// Reads typed values out of a JSON object and names the full key path in every error.
 class Reader {
  public:
@@ -201,14 +204,22 @@ class Reader {
   bool has(const char* key) const { return j_.contains(key); }
 
   double number(const nlohmann::json& v, const std::string& at) const {
-    if (!v.is_number()) throw ConfigError(at + ": expected a number, found " + v.dump());
+    if (!v.is_number()) throw ConfigError(at + ": expected a number, found " + describe_json(v));
     const double d = v.get<double>();
     if (!std::isfinite(d)) throw ConfigError(at + ": not a finite number");
     return d;
   }
   double number(const char* key) const { return number(get(key), path(key)); }
+  /// A whole number in [0, max]: a negative or huge double cast to size_t is undefined.
+  std::size_t count(const char* key, std::size_t max) const {
+    const double d = number(key);
+    if (d < 0 || d > static_cast<double>(max) || d != std::floor(d)) {
+      throw ConfigError(path(key) + ": expected a whole number from 0 to " + std::to_string(max));
+    }
+    return static_cast<std::size_t>(d);
+  }
   std::string string(const nlohmann::json& v, const std::string& at) const {
-    if (!v.is_string()) throw ConfigError(at + ": expected a string, found " + v.dump());
+    if (!v.is_string()) throw ConfigError(at + ": expected a string, found " + describe_json(v));
     return v.get<std::string>();
   }
   const nlohmann::json& array(const char* key, std::size_t size = SIZE_MAX) const {
@@ -266,10 +277,8 @@ Model model_from_json(const nlohmann::json& doc, const std::string& source) {
     cs.radius_floor_mm = s.number("radius_floor_mm");
     cs.link_margin_mm = s.number("link_margin_mm");
     cs.link_margin_rel = s.number("link_margin_rel");
-    cs.link_exemplars = static_cast<std::size_t>(s.number("link_exemplars"));
-    if (s.has("shape_exemplars")) {
-      cs.shape_exemplars = static_cast<std::size_t>(s.number("shape_exemplars"));
-    }
+    cs.link_exemplars = s.count("link_exemplars", kMaxExemplars);
+    if (s.has("shape_exemplars")) cs.shape_exemplars = s.count("shape_exemplars", kMaxExemplars);
   }
   // The parts section must agree with the marker list; reuse the parts file's checks.
   PartsSpec spec;

@@ -1,6 +1,7 @@
 #include "mocap/parts.hpp"
 
 #include <fstream>
+#include <iterator>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <set>
@@ -71,7 +72,7 @@ std::vector<std::string> string_list(const nlohmann::json& part, const char* key
   std::vector<std::string> out;
   for (const auto& v : *it) {
     if (!v.is_string()) {
-      throw ConfigError(where + ": \"" + key + "\" must hold strings, found " + v.dump());
+      throw ConfigError(where + ": \"" + key + "\" must hold strings, found " + describe_json(v));
     }
     out.push_back(v.get<std::string>());
   }
@@ -104,14 +105,37 @@ PartsSpec parse_parts(const nlohmann::json& doc, const std::string& source) {
   return spec;
 }
 
-nlohmann::json read_json_file(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw FileError(path, "cannot open");
+nlohmann::json parse_json(std::string_view text, const std::string& source) {
+  // The parser itself is iterative; the limit protects everything that walks the tree after it.
+  const auto limit_depth = [&source](int depth, nlohmann::json::parse_event_t, nlohmann::json&) {
+    if (depth > kMaxJsonDepth) {
+      throw FileError(
+          source, "invalid JSON: nested deeper than " + std::to_string(kMaxJsonDepth) + " levels");
+    }
+    return true;
+  };
   try {
-    return nlohmann::json::parse(in);
+    return nlohmann::json::parse(text.begin(), text.end(), limit_depth);
   } catch (const nlohmann::json::parse_error& e) {
-    throw FileError(path, e.byte > 0 ? e.byte - 1 : 0, std::string("invalid JSON: ") + e.what());
+    throw FileError(source, e.byte > 0 ? e.byte - 1 : 0, std::string("invalid JSON: ") + e.what());
   }
+}
+
+nlohmann::json read_json_file(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw FileError(path, "cannot open");
+  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  if (in.bad()) throw FileError(path, "read error");
+  return parse_json(text, path);
+}
+
+std::string describe_json(const nlohmann::json& value) {
+  constexpr std::size_t kShown = 40;
+  if (value.is_array()) return "an array of " + std::to_string(value.size()) + " entries";
+  if (value.is_object()) return "an object of " + std::to_string(value.size()) + " keys";
+  std::string text = value.dump(-1, ' ', true, nlohmann::json::error_handler_t::replace);
+  if (text.size() > kShown) text = text.substr(0, kShown) + "...";
+  return text;
 }
 
 PartsSpec load_parts(const std::string& path) { return parse_parts(read_json_file(path), path); }

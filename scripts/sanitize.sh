@@ -1,0 +1,57 @@
+#!/usr/bin/env bash
+# Sanitizer builds and fuzzing (issue 6, items 6 and 7); scripts/test.sh runs it in CI.
+#   build-asan: clang, ASan+UBSan (MOCAP_SANITIZE) and the libFuzzer targets (MOCAP_FUZZ, which
+#               adds coverage instrumentation); every unit and integration test and the fuzzers'
+#               replay tests run there, then each fuzzer for MOCAP_FUZZ_SECONDS (default 60).
+#   build-tsan: gcc, ThreadSanitizer (MOCAP_TSAN); the services and the end-to-end tests (our
+#               code has no threads of its own: ZeroMQ's I/O threads are the threads).
+# Build directories can be moved with MOCAP_ASAN_DIR and MOCAP_TSAN_DIR.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+asan_dir=${MOCAP_ASAN_DIR:-build-asan}
+tsan_dir=${MOCAP_TSAN_DIR:-build-tsan}
+fuzz_seconds=${MOCAP_FUZZ_SECONDS:-60}
+jobs=$(nproc)
+[ "$jobs" -gt 2 ] || jobs=2
+
+# clang and its runtimes (libFuzzer, the sanitizers) from Debian, when missing.
+missing=()
+for p in clang libclang-rt-14-dev; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if [ ${#missing[@]} -gt 0 ]; then
+  echo "installing: ${missing[*]}"
+  export DEBIAN_FRONTEND=noninteractive
+  apt-get update -qq
+  apt-get install -y -qq --no-install-recommends "${missing[@]}"
+fi
+
+# A sanitizer report fails the test that triggered it, with a stack.
+export ASAN_OPTIONS=detect_leaks=1:abort_on_error=0:strict_string_checks=1
+export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
+export TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1:suppressions=$PWD/.ci/tsan.supp"
+
+echo "== asan+ubsan build ($asan_dir)"
+start=$SECONDS
+cmake -S . -B "$asan_dir" -G Ninja -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+  -DMOCAP_SANITIZE=ON -DMOCAP_FUZZ=ON -DMOCAP_BUILD_BENCHMARKS=OFF >/dev/null
+cmake --build "$asan_dir" --parallel "$jobs"
+echo "asan+ubsan build: $((SECONDS - start)) s"
+echo "== ctest (asan+ubsan)"
+# The install test builds a consumer without the sanitizer runtime, which cannot link.
+ctest --test-dir "$asan_dir" --output-on-failure --timeout 900 -j "$jobs" -E '^install'
+
+echo "== fuzz (${fuzz_seconds} s per target)"
+bash scripts/fuzz.sh "$asan_dir" "$fuzz_seconds"
+
+echo "== tsan build ($tsan_dir)"
+start=$SECONDS
+cmake -S . -B "$tsan_dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DMOCAP_TSAN=ON \
+  -DMOCAP_BUILD_BENCHMARKS=OFF >/dev/null
+e2e_tests=()
+for src in tests/e2e/test_*.cpp; do e2e_tests+=("$(basename "$src" .cpp)"); done
+cmake --build "$tsan_dir" --parallel "$jobs" --target "${e2e_tests[@]}"
+echo "tsan build: $((SECONDS - start)) s"
+echo "== ctest (tsan: services and end-to-end tests)"
+pattern=$(IFS='|'; echo "^(${e2e_tests[*]})\$")
+ctest --test-dir "$tsan_dir" --output-on-failure --timeout 900 -R "$pattern"

@@ -1,0 +1,146 @@
+#pragma once
+
+// What each fuzz target does with one input. The libFuzzer programs (fuzz_*.cpp) and the unit
+// test that replays tests/fuzz/regressions/ (tests/unit/test_bad_inputs.cpp) share these, so a
+// crash the fuzzer found stays tested in every build, sanitizers or not.
+//
+// Bad input must end in a mocap::Error or a wire Rejection; anything else (another exception, a
+// crash, a sanitizer report, a hang) is a bug in the reader.
+
+#include <cstddef>
+#include <cstdint>
+#include <sstream>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "mocap/c3d.hpp"
+#include "mocap/error.hpp"
+#include "mocap/model.hpp"
+#include "mocap/parts.hpp"
+#include "mocap/synth.hpp"
+#include "mocap/trc.hpp"
+#include "mocap/wire.hpp"
+
+namespace mocap::fuzz {
+
+inline std::string_view text_of(const std::uint8_t* data, std::size_t size) {
+  return {reinterpret_cast<const char*>(data), size};
+}
+
+/// TRC reader; what it reads is written and read back.
+inline void trc_input(const std::uint8_t* data, std::size_t size) {
+  std::istringstream in{std::string(text_of(data, size))};
+  Trial trial;
+  try {
+    trial = trc::read(in, "fuzz.trc");
+  } catch (const Error&) {
+    return;
+  }
+  try {
+    std::ostringstream out;
+    trc::write(out, trial);
+    std::istringstream back(out.str());
+    (void)trc::read(back, "fuzz-rewritten.trc");
+  } catch (const Error&) {
+  }
+}
+
+/// C3D reader; what it reads is written and read back.
+inline void c3d_input(const std::uint8_t* data, std::size_t size) {
+  const std::vector<std::uint8_t> bytes(data, data + size);
+  Trial trial;
+  try {
+    trial = c3d::read_buffer(bytes, "fuzz.c3d");
+  } catch (const Error&) {
+    return;
+  }
+  try {
+    (void)c3d::read_buffer(c3d::write_buffer(trial), "fuzz-rewritten.c3d");
+  } catch (const Error&) {
+  }
+}
+
+/// Parts loader (JSON text, then the parts checks); a valid spec survives its own JSON.
+inline void parts_input(const std::uint8_t* data, std::size_t size) {
+  try {
+    const PartsSpec spec = parse_parts(parse_json(text_of(data, size), "fuzz.parts.json"), "fuzz");
+    (void)parse_parts(to_json(spec), "fuzz-rewritten");
+  } catch (const Error&) {
+  }
+}
+
+/// Model loader (JSON text, then every key); a model that loads is written back out.
+inline void model_input(const std::uint8_t* data, std::size_t size) {
+  try {
+    const Model model = model_from_json(parse_json(text_of(data, size), "fuzz.json"), "fuzz");
+    (void)to_json(model).dump();
+  } catch (const Error&) {
+  }
+}
+
+/// The model and cloud the wire target checks messages against.
+struct WireContext {
+  Model model = synth::model();
+  wire::ModelInfo info = wire::model_info(model);
+  std::vector<Vec3> cloud;
+  WireContext() {
+    // One point per model marker, as a clean frame would have them.
+    for (std::size_t i = 0; i < model.marker_count(); ++i) {
+      cloud.push_back({static_cast<double>(i), 2.0 * static_cast<double>(i), 1000.0});
+    }
+  }
+};
+
+inline const WireContext& wire_context() {
+  static const WireContext context;
+  return context;
+}
+
+/// The receive path of every service: verify, then the content check of the body's type.
+inline void wire_input(const std::uint8_t* data, std::size_t size) {
+  const WireContext& context = wire_context();
+  // The services receive into ZeroMQ's buffers; a copy of exactly `size` bytes lets ASan see
+  // any read past the end.
+  const std::vector<std::uint8_t> bytes(data, data + size);
+  const wire::Received received = wire::open(bytes.data(), bytes.size());
+  if (received.rejection != wire::Rejection::none) return;
+  const fb::Envelope& envelope = *received.envelope;
+  std::string detail;
+  switch (envelope.body_type()) {
+    case fb::Body::MarkerCloud: {
+      wire::CloudMessage cloud;
+      (void)wire::read_cloud(*envelope.body_as_MarkerCloud(), cloud, 10000, detail);
+      break;
+    }
+    case fb::Body::CandidateBatch: {
+      std::vector<CandidateSet> sets(context.model.parts.size());
+      std::vector<int> touched;
+      const auto& batch = *envelope.body_as_CandidateBatch();
+      (void)wire::read_batch_header(batch);
+      (void)wire::read_candidates(batch, context.model, context.cloud, sets, touched, detail);
+      break;
+    }
+    case fb::Body::LabeledFrame: {
+      wire::FrameMessage frame;
+      (void)wire::read_frame(*envelope.body_as_LabeledFrame(), context.info, frame, detail);
+      break;
+    }
+    case fb::Body::ModelDescription: {
+      wire::ModelInfo info;
+      (void)wire::read_model(*envelope.body_as_ModelDescription(), info, detail);
+      break;
+    }
+    case fb::Body::ShapeUpdate: {
+      ShapeSnapshot snapshot;
+      (void)wire::read_shapes(*envelope.body_as_ShapeUpdate(), context.model, snapshot, detail);
+      break;
+    }
+    case fb::Body::NONE:
+      break;
+  }
+}
+
+}  // namespace mocap::fuzz

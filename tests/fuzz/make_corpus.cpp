@@ -1,0 +1,192 @@
+// Writes the seed corpora of the fuzz targets from the project's real inputs:
+//   make_corpus OUT_DIR DATA_DIR MODELS_DIR
+// OUT_DIR/<target>/ gets cut-down copies of data/*.trc and data/*.c3d (the original header and
+// parameters, a few frames), the parts files, a small calibrated model and one encoded message of
+// each type. The output is committed (tests/fuzz/corpus/); rerun it after a format change.
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <iterator>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "mocap/c3d.hpp"
+#include "mocap/labeler.hpp"
+#include "mocap/model.hpp"
+#include "mocap/synth.hpp"
+#include "mocap/trc.hpp"
+#include "mocap/wire.hpp"
+
+namespace fs = std::filesystem;
+using namespace mocap;
+
+namespace {
+
+std::vector<std::uint8_t> read_bytes(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  return {std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>()};
+}
+
+void write_bytes(const fs::path& path, const std::uint8_t* data, std::size_t size) {
+  fs::create_directories(path.parent_path());
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  out.write(reinterpret_cast<const char*>(data), static_cast<std::streamsize>(size));
+  if (!out) throw std::runtime_error("cannot write " + path.string());
+}
+
+void write_text(const fs::path& path, const std::string& text) {
+  write_bytes(path, reinterpret_cast<const std::uint8_t*>(text.data()), text.size());
+}
+
+/// The five header lines and the first `rows` data rows of a TRC file.
+std::string trc_head(const fs::path& path, std::size_t rows) {
+  std::ifstream in(path, std::ios::binary);
+  std::string text, line;
+  for (std::size_t n = 0; n < 5 + rows && std::getline(in, line); ++n) text += line + "\n";
+  return text;
+}
+
+/// A C3D file cut to its first `frames` frames: header and parameters as they are, the header's
+/// last frame word patched (POINT:FRAMES is only read when the header overflows).
+std::vector<std::uint8_t> c3d_head(const fs::path& path, std::size_t frames) {
+  std::vector<std::uint8_t> bytes = read_bytes(path);
+  c3d::Info info;
+  (void)c3d::read_buffer(bytes, path.string(), &info);
+  const std::size_t value_size = info.scale < 0 ? 4 : 2;
+  const auto frame_size = (4 * static_cast<std::size_t>(info.point_count) +
+                           static_cast<std::size_t>(info.analog_values_per_frame)) *
+                          value_size;
+  const std::size_t data_offset = static_cast<std::size_t>(info.data_start_block - 1) * 512;
+  bytes.resize(data_offset + frames * frame_size);
+  const auto last = static_cast<unsigned>(info.first_frame) + static_cast<unsigned>(frames) - 1;
+  const bool big_endian = info.processor_type == static_cast<int>(c3d::Processor::mips);
+  bytes[8] = static_cast<std::uint8_t>(big_endian ? last >> 8 : last & 0xff);
+  bytes[9] = static_cast<std::uint8_t>(big_endian ? last & 0xff : last >> 8);
+  return bytes;
+}
+
+/// The synthetic subject's model with one exemplar per part and link: small, still valid.
+nlohmann::json small_model(const Model& model) {
+  nlohmann::json doc = to_json(model);
+  for (auto& part : doc["parts"]) {
+    if (part["shape_exemplars"].size() > 1)
+      part["shape_exemplars"].get_ref<nlohmann::json::array_t&>().resize(1);
+    for (auto& link : part["links"]) {
+      if (link["exemplars"].size() > 1)
+        link["exemplars"].get_ref<nlohmann::json::array_t&>().resize(1);
+    }
+  }
+  doc.erase("info");
+  return doc;
+}
+
+void write_message(const fs::path& path, const wire::Encoder::Bytes& bytes) {
+  write_bytes(path, bytes.data, bytes.size);
+}
+
+void wire_corpus(const fs::path& dir, const Model& model) {
+  const Trial trial = synth::generate({/*frames=*/2});
+  std::vector<Vec3> points(
+      trial.samples.begin(),
+      trial.samples.begin() + static_cast<std::ptrdiff_t>(trial.marker_count()));
+  wire::Encoder encoder(7);
+
+  wire::CloudMessage cloud;
+  cloud.frame = 1;
+  cloud.stream = 2;
+  cloud.points = points;
+  cloud.residuals.assign(points.size(), 0.5f);
+  for (std::size_t i = 0; i < points.size(); ++i) cloud.truth.push_back(static_cast<int>(i));
+  write_message(dir / "cloud.bin", encoder.cloud(cloud));
+
+  // Each part placed on its true points (the cloud holds the markers in model order).
+  std::vector<CandidateSet> sets(model.parts.size());
+  std::vector<const CandidateSet*> set_ptrs;
+  for (std::size_t p = 0; p < model.parts.size(); ++p) {
+    const Part& part = model.parts[p];
+    sets[p].part = static_cast<int>(p);
+    Candidate& c = sets[p].add(part.size());
+    for (std::size_t s = 0; s < part.size(); ++s) {
+      const auto m = static_cast<std::size_t>(part.markers[s]);
+      c.points[s] = s + 1 == part.size() && part.size() > 3 ? -1 : static_cast<int>(m);
+      c.positions[s] = points[m];
+    }
+    c.observed = static_cast<int>(part.size() > 3 ? part.size() - 1 : part.size());
+    c.pose = Pose{};
+    c.score = c.observed;
+    set_ptrs.push_back(&sets[p]);
+  }
+  wire::BatchHeader batch;
+  batch.frame = 1;
+  batch.stream = 2;
+  batch.model_id = wire::model_id(model);
+  write_message(dir / "candidates.bin", encoder.candidates(batch, set_ptrs.data(), 3));
+
+  Labeler labeler(model);
+  const Labeling& labeling = labeler.label(points);
+  wire::FrameHeader frame;
+  frame.frame = 1;
+  frame.model_id = batch.model_id;
+  frame.point_count = static_cast<std::uint32_t>(points.size());
+  const std::vector<bool> answered(model.parts.size(), true);
+  write_message(dir / "frame.bin", encoder.frame(frame, labeling, answered, cloud.truth));
+
+  write_message(dir / "model.bin", encoder.model(model, batch.model_id));
+
+  ShapeSnapshot snapshot;
+  snapshot.effective_frame = 16;
+  for (std::size_t p = 0; p < 2; ++p) {
+    const Part& part = model.parts[p];
+    snapshot.parts.push_back({static_cast<int>(p), part.shape, part.radius, part.distance,
+                              part.tolerance, part.shape_exemplars.at(0)});
+  }
+  write_message(dir / "shapes.bin", encoder.shapes(batch.model_id, 2, snapshot));
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc != 4) {
+    std::cerr << "usage: make_corpus OUT_DIR DATA_DIR MODELS_DIR\n";
+    return 2;
+  }
+  const fs::path out = argv[1], data = argv[2], models = argv[3];
+  try {
+    for (const char* name : {"hamner_running.trc", "hamner_static.trc"}) {
+      write_text(out / "trc" / name, trc_head(data / name, 3));
+    }
+    write_text(out / "trc" / "small_metres.trc",
+               trc_head(data / ".." / "tests" / "data" / "small_metres.trc", 100));
+    for (const char* name : {"qualisys_fullbody.c3d", "vicon_upperlimb_box.c3d"}) {
+      const auto bytes = c3d_head(data / name, 2);
+      write_bytes(out / "c3d" / name, bytes.data(), bytes.size());
+    }
+    // The layouts the writer can make: DEC and MIPS byte orders, integer storage, analog data.
+    const Trial small = synth::generate({/*frames=*/2});
+    c3d::WriteOptions options;
+    options.processor = c3d::Processor::dec;
+    options.storage = c3d::Storage::integer;
+    options.analog_values_per_frame = 2;
+    auto bytes = c3d::write_buffer(small, options);
+    write_bytes(out / "c3d" / "synth_dec_integer.c3d", bytes.data(), bytes.size());
+    options.processor = c3d::Processor::mips;
+    options.storage = c3d::Storage::floating;
+    bytes = c3d::write_buffer(small, options);
+    write_bytes(out / "c3d" / "synth_mips_float.c3d", bytes.data(), bytes.size());
+
+    for (const auto& entry : fs::directory_iterator(models)) {
+      const auto text = read_bytes(entry.path());
+      write_bytes(out / "parts" / entry.path().filename(), text.data(), text.size());
+    }
+    const Model model = synth::model();
+    write_text(out / "model" / "synth48.model.json", small_model(model).dump(1) + "\n");
+    wire_corpus(out / "wire", model);
+  } catch (const std::exception& e) {
+    std::cerr << "make_corpus: " << e.what() << "\n";
+    return 1;
+  }
+  return 0;
+}
