@@ -41,7 +41,7 @@ constexpr const char* kUsage = R"(usage: bench_scaling [options]
   --seed N            motion and perturbation seed (default 7)
   --placement-mm P    subjects 2..K wear their markers up to P mm off the nominal places
                       (default 10; 0: subjects differ by their sizes only)
-  --repeat N          passes over the frames; per frame and stage the lowest time is kept
+  --repeat N          passes over the frames; per frame the fastest pass's times are kept
                       (default 5; the first pass is also reported as it came)
   --mode M            crowd, clutter or both (default both)
   --latency-dir DIR   also write DIR/latency_<mode>_<K>.json: {"latency_us": [...], "label"}
@@ -83,19 +83,22 @@ double thread_cpu_us() {
 /// Per timed frame: wall-clock time of Labeler::label, its stages, and CPU time.
 struct Pass {
   std::vector<double> whole, cpu, table, search, select;
+  /// The stages' CPU time, estimated as their wall-clock time scaled by the frame's CPU share
+  /// (Labeling::times is wall clock; a preempted frame is preempted in every stage alike).
+  std::vector<double> table_cpu, search_cpu, select_cpu;
 
-  /// Keeps, frame by frame and stage by stage, the lowest time of this pass and `other`: every
-  /// pass does the same work on the same frames, so what is above the lowest is the machine's
-  /// other users (a shared 2-core machine can double the times), not the labeling.
+  /// Keeps, frame by frame, the figures of the pass whose whole frame took least: every pass
+  /// does the same work on the same frames, so what is above the lowest is the machine's other
+  /// users (a shared 2-core machine can double the times), not the labeling. A frame's stages
+  /// come from the same pass as its total, so that the CPU estimates stay consistent.
   void keep_lowest(const Pass& other) {
-    auto low = [](std::vector<double>& a, const std::vector<double>& b) {
-      for (std::size_t i = 0; i < a.size() && i < b.size(); ++i) a[i] = std::min(a[i], b[i]);
-    };
-    low(whole, other.whole);
-    low(cpu, other.cpu);
-    low(table, other.table);
-    low(search, other.search);
-    low(select, other.select);
+    for (std::size_t i = 0; i < whole.size() && i < other.whole.size(); ++i) {
+      if (other.whole[i] >= whole[i]) continue;
+      for (auto member : {&Pass::whole, &Pass::cpu, &Pass::table, &Pass::search, &Pass::select,
+                          &Pass::table_cpu, &Pass::search_cpu, &Pass::select_cpu}) {
+        (this->*member)[i] = (other.*member)[i];
+      }
+    }
   }
 };
 
@@ -104,7 +107,8 @@ struct Row {
   std::size_t model_markers = 0;            ///< markers the model labels
   std::size_t scene_markers = 0;            ///< markers in the scene (the crowd's, all subjects)
   double points_mean = 0;                   ///< points per frame, ghosts included
-  Times frame, cpu, table, search, select;  ///< per frame the lowest of the passes
+  Times frame, cpu, table, search, select;  ///< per frame the fastest of the passes
+  Times table_cpu, search_cpu, select_cpu;  ///< estimated, see Pass
   double accuracy = 0, wrong_rate = 0;
   std::size_t frames = 0;
   Times first_pass;              ///< the first pass's wall-clock times, as they came
@@ -143,8 +147,8 @@ std::vector<std::size_t> members_of(const Trial& trial, std::size_t& count) {
 /// Labels `subjects` subjects (plus props) with `model`; the model may hold all of them (crowd)
 /// or only subject 1 (clutter: the other subjects' markers count as ghosts for the score). The
 /// perturbed frames are made once; every pass labels them with a fresh Labeler, the accuracy is
-/// the first pass's (every pass labels alike) and the times are, frame by frame and stage by stage,
-/// the lowest of the passes (see Pass::keep_lowest).
+/// the first pass's (every pass labels alike) and the times are, frame by frame, those of the
+/// fastest pass (see Pass::keep_lowest).
 Row run(const Model& model, std::size_t subjects, const Settings& s) {
   synth::CrowdOptions o;
   o.frames = s.frames;
@@ -237,6 +241,10 @@ Row run(const Model& model, std::size_t subjects, const Settings& s) {
       now.table.push_back(labeling.times.table_us);
       now.search.push_back(labeling.times.search_us);
       now.select.push_back(labeling.times.select_us);
+      const double share = us > 0 ? std::min(1.0, cpu / us) : 1.0;
+      now.table_cpu.push_back(labeling.times.table_us * share);
+      now.search_cpu.push_back(labeling.times.search_us * share);
+      now.select_cpu.push_back(labeling.times.select_us * share);
     }
     if (pass == 0) {
       first = now;
@@ -257,6 +265,9 @@ Row run(const Model& model, std::size_t subjects, const Settings& s) {
   row.first_pass = summarise(first.whole);
   row.frame = summarise(best.whole);
   row.cpu = summarise(best.cpu);
+  row.table_cpu = summarise(best.table_cpu);
+  row.search_cpu = summarise(best.search_cpu);
+  row.select_cpu = summarise(best.select_cpu);
   row.table = summarise(best.table);
   row.search = summarise(best.search);
   row.select = summarise(best.select);
@@ -287,6 +298,8 @@ struct Result {
   double frame = NAN, cpu = NAN, table = NAN, search = NAN, select = NAN;
   /// The same fitted to the medians, which a busy machine disturbs less than the means.
   double frame_p50 = NAN, table_p50 = NAN, search_p50 = NAN, select_p50 = NAN;
+  /// And to the CPU times, which do not depend on how busy the machine is.
+  double table_cpu = NAN, search_cpu = NAN, select_cpu = NAN;
 };
 
 /// Size on the x axis: the crowd's markers (in clutter mode, the points that are not the model's
@@ -294,7 +307,11 @@ struct Result {
 Result fit(std::string mode, std::vector<Row> rows) {
   Result r{std::move(mode), std::move(rows)};
   std::vector<double> x, frame, cpu, table, search, select, frame50, table50, search50, select50;
+  std::vector<double> table_cpu, search_cpu, select_cpu;
   for (const Row& row : r.rows) {
+    table_cpu.push_back(row.table_cpu.mean);
+    search_cpu.push_back(row.search_cpu.mean);
+    select_cpu.push_back(row.select_cpu.mean);
     x.push_back(double(row.scene_markers));
     frame50.push_back(row.frame.p50);
     table50.push_back(row.table.p50);
@@ -311,6 +328,9 @@ Result fit(std::string mode, std::vector<Row> rows) {
   r.table = exponent(x, table);
   r.search = exponent(x, search);
   r.select = exponent(x, select);
+  r.table_cpu = exponent(x, table_cpu);
+  r.search_cpu = exponent(x, search_cpu);
+  r.select_cpu = exponent(x, select_cpu);
   r.frame_p50 = exponent(x, frame50);
   r.table_p50 = exponent(x, table50);
   r.search_p50 = exponent(x, search50);
@@ -334,6 +354,9 @@ nlohmann::json to_json(const Result& r) {
                     {"frame_us", to_json(row.frame)},
                     {"frame_us_first_pass", to_json(row.first_pass)},
                     {"frame_cpu_us", to_json(row.cpu)},
+                    {"table_cpu_us", to_json(row.table_cpu)},
+                    {"search_cpu_us", to_json(row.search_cpu)},
+                    {"select_cpu_us", to_json(row.select_cpu)},
                     {"table_us", to_json(row.table)},
                     {"search_us", to_json(row.search)},
                     {"select_us", to_json(row.select)},
@@ -350,6 +373,11 @@ nlohmann::json to_json(const Result& r) {
             {"table", number(r.table)},
             {"search", number(r.search)},
             {"select", number(r.select)}}},
+          {"exponent_cpu",
+           {{"frame", number(r.cpu)},
+            {"table", number(r.table_cpu)},
+            {"search", number(r.search_cpu)},
+            {"select", number(r.select_cpu)}}},
           {"exponent_p50",
            {{"frame", number(r.frame_p50)},
             {"table", number(r.table_p50)},
@@ -359,7 +387,8 @@ nlohmann::json to_json(const Result& r) {
 
 void print_table(const Result& r, const Settings& s) {
   std::printf(
-      "\n%s: %s; %zu frames (first %zu untimed), lowest of %zu passes per frame; ghosts %.0f %% of "
+      "\n%s: %s; %zu frames (first %zu untimed), per frame the fastest of %zu passes; ghosts %.0f "
+      "%% of "
       "the markers, occlude %.2f, noise %.1f mm, seed %llu\n",
       r.mode.c_str(),
       r.mode == "crowd" ? "one model of every subject" : "subject 1's model in the crowd", s.frames,
@@ -386,6 +415,15 @@ void print_table(const Result& r, const Settings& s) {
       r.frame, r.cpu, r.table, r.search, r.select);
   std::printf("growth exponent of the medians: frame %.2f, table %.2f, search %.2f, select %.2f\n",
               r.frame_p50, r.table_p50, r.search_p50, r.select_p50);
+  std::printf("CPU time, us per frame, mean (stages: their wall-clock share of the frame's CPU)\n");
+  std::printf("%7s %10s %10s %10s %10s\n", "markers", "frame", "table", "search", "select");
+  for (const Row& row : r.rows) {
+    std::printf("%7zu %10.1f %10.1f %10.1f %10.1f\n", row.scene_markers, row.cpu.mean,
+                row.table_cpu.mean, row.search_cpu.mean, row.select_cpu.mean);
+  }
+  std::printf(
+      "growth exponent of the CPU times: frame %.2f, table %.2f, search %.2f, select %.2f\n", r.cpu,
+      r.table_cpu, r.search_cpu, r.select_cpu);
 }
 
 void write_latencies(const std::string& dir, const Result& r) {

@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # PNG figures from benchmark JSON, with gnuplot (Debian: gnuplot-nox, installed when missing).
 #
-#   bench/plots/plot.sh scaling [--stat mean|p50] SCALING.json [OUT_DIR]
+#   bench/plots/plot.sh scaling [--stat mean|p50|cpu] SCALING.json [OUT_DIR]
 #       SCALING.json is `bench_scaling --json`; writes OUT_DIR/scaling_<mode>.png per run (crowd,
 #       clutter): log-log time per frame against markers, the whole frame and each stage, the
-#       fitted growth exponent in the legend; means (default) or medians.
+#       fitted growth exponent in the legend; wall-clock means (default), medians, or CPU times
+#       (what a busy shared machine does not inflate).
 #   bench/plots/plot.sh latency [-o OUT.png] [--per-decade N] [--title T] FILE.json [FILE ...]
 #       each FILE is {"latency_us": [...], "label": "..."}; the histograms are overlaid: share of
 #       frames per bin, bins of equal width on a log latency axis (N a decade, default 20), so
@@ -41,7 +42,7 @@ scaling() {
     stat=$2
     shift 2
   fi
-  [[ ${stat} == mean || ${stat} == p50 ]] || usage
+  [[ ${stat} == mean || ${stat} == p50 || ${stat} == cpu ]] || usage
   [[ $# -ge 1 ]] || usage
   local json=$1
   [[ $# -eq 2 ]] && out_dir=$2
@@ -59,18 +60,22 @@ scaling() {
     data="${tmp}/${mode}.dat"
     png="${out_dir}/scaling_${mode}.png"
     # markers frame table search select (means, us), one row per crowd size
-    jq -r ".runs[${i}].rows[] | [.markers, .frame_us.${stat}, .table_us.${stat},
-           .search_us.${stat}, .select_us.${stat}] | @tsv" "${json}" >"${data}"
-    local fitted=exponent what=mean
-    if [[ ${stat} == p50 ]]; then
-      fitted=exponent_p50
-      what=median
+    local fitted=exponent what="wall-clock mean"
+    if [[ ${stat} == cpu ]]; then
+      fitted=exponent_cpu
+      what="CPU time (mean)"
+      jq -r ".runs[${i}].rows[] | [.markers, .frame_cpu_us.mean, .table_cpu_us.mean,
+             .search_cpu_us.mean, .select_cpu_us.mean] | @tsv" "${json}" >"${data}"
+    else
+      [[ ${stat} == p50 ]] && fitted=exponent_p50 && what="wall-clock median"
+      jq -r ".runs[${i}].rows[] | [.markers, .frame_us.${stat}, .table_us.${stat},
+             .search_us.${stat}, .select_us.${stat}] | @tsv" "${json}" >"${data}"
     fi
     local e_frame e_table e_search e_select title
-    e_frame=$(jq -r ".runs[${i}].${fitted}.frame // \"nan\" | tostring | .[0:4]" "${json}")
-    e_table=$(jq -r ".runs[${i}].${fitted}.table // \"nan\" | tostring | .[0:4]" "${json}")
-    e_search=$(jq -r ".runs[${i}].${fitted}.search // \"nan\" | tostring | .[0:4]" "${json}")
-    e_select=$(jq -r ".runs[${i}].${fitted}.select // \"nan\" | tostring | .[0:4]" "${json}")
+    e_frame=$(jq -r ".runs[${i}].${fitted}.frame | if . == null then \"nan\" else (. * 100 | round / 100 | tostring) end" "${json}")
+    e_table=$(jq -r ".runs[${i}].${fitted}.table | if . == null then \"nan\" else (. * 100 | round / 100 | tostring) end" "${json}")
+    e_search=$(jq -r ".runs[${i}].${fitted}.search | if . == null then \"nan\" else (. * 100 | round / 100 | tostring) end" "${json}")
+    e_select=$(jq -r ".runs[${i}].${fitted}.select | if . == null then \"nan\" else (. * 100 | round / 100 | tostring) end" "${json}")
     if [[ ${mode} == crowd ]]; then
       title="Labeler, one model of every subject (48 markers each), one thread"
     else
