@@ -34,7 +34,7 @@ target_link_libraries(mocap_common PUBLIC nlohmann_json::nlohmann_json mocap_sch
 set_target_properties(mocap_common PROPERTIES POSITION_INDEPENDENT_CODE ON EXPORT_NAME common)
 
 # Messaging and process helpers of the services (ZeroMQ lives here, never in mocap_common).
-add_library(mocap_net src/net.cpp src/process.cpp src/service.cpp)
+add_library(mocap_net src/net.cpp src/process.cpp src/service.cpp src/security.cpp)
 add_library(mocap::net ALIAS mocap_net)
 target_link_libraries(mocap_net PUBLIC mocap_common cppzmq
                                 PRIVATE $<BUILD_INTERFACE:mocap_warnings>)

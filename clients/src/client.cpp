@@ -3,6 +3,7 @@
 #include <zmq.hpp>
 
 #include "mocap/net.hpp"
+#include "mocap/security.hpp"
 
 namespace mocap::client {
 
@@ -74,10 +75,13 @@ struct Subscriber::Impl {
   }
 };
 
-Subscriber::Subscriber(const std::string& endpoint, const SocketOptions& options)
+Subscriber::Subscriber(const std::string& endpoint, const SocketOptions& options,
+                       const SecurityOptions& security)
     : impl_(std::make_unique<Impl>()) {
   impl_->socket = net::open_socket(impl_->context, zmq::socket_type::sub, options);
   impl_->socket.set(zmq::sockopt::subscribe, "");
+  net::Security(impl_->context, "mocap-client", security)
+      .client(impl_->socket, net::Server::selector);
   impl_->socket.connect(endpoint);
 }
 

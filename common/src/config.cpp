@@ -31,6 +31,16 @@ Key text(const char* name, const char* help, std::string Config::*member) {
           "a string"};
 }
 
+Key secret(const char* name, const char* help, std::string SecurityOptions::*member) {
+  return {name, help, [member](const Config& c) { return nlohmann::json(c.security.*member); },
+          [member](Config& c, const nlohmann::json& v) {
+            if (!v.is_string()) return false;
+            c.security.*member = v.get<std::string>();
+            return true;
+          },
+          "a string"};
+}
+
 template <typename T, typename Owner>
 Key whole(const char* name, const char* help, Owner& (*owner)(Config&),
           const Owner& (*cowner)(const Config&), T Owner::*member, long min, long max) {
@@ -104,6 +114,21 @@ const std::vector<Key>& keys() {
             &SocketOptions::max_msg_bytes, 1024, 1L << 31),
       whole("send_timeout_ms", "longest a PUSH send may block before the message is dropped",
             sockets, csockets, &SocketOptions::send_timeout_ms, 0, 60000),
+      whole("heartbeat_ivl_ms", "ZMTP heartbeat interval on every connection (0: none)", sockets,
+            csockets, &SocketOptions::heartbeat_ivl_ms, 0, 60000),
+      whole("heartbeat_timeout_ms", "a connection silent this long after a heartbeat is dropped",
+            sockets, csockets, &SocketOptions::heartbeat_timeout_ms, 1, 600000),
+      whole("connect_timeout_ms", "a TCP connect not established by then is retried (0: the OS's)",
+            sockets, csockets, &SocketOptions::connect_timeout_ms, 0, 60000),
+      secret("curve_secret_key_file",
+             "this process's CURVE secret key (mocap keygen; mode 0600); empty: plaintext",
+             &SecurityOptions::secret_key_file),
+      secret("curve_ingest_public_key_file", "CURVE: the ingest's public key (its clients)",
+             &SecurityOptions::ingest_public_key_file),
+      secret("curve_selector_public_key_file", "CURVE: the selector's public key (its clients)",
+             &SecurityOptions::selector_public_key_file),
+      secret("curve_allowed_keys_dir", "CURVE servers: directory of the client *.public keys",
+             &SecurityOptions::allowed_keys_dir),
   };
   return k;
 }

@@ -35,6 +35,11 @@ zmq::socket_t open_socket(zmq::context_t& context, zmq::socket_type type, const 
     s.set(zmq::sockopt::tcp_keepalive_intvl, o.tcp_keepalive_intvl_s);
     s.set(zmq::sockopt::tcp_keepalive_cnt, o.tcp_keepalive_cnt);
   }
+  if (o.heartbeat_ivl_ms > 0) {
+    s.set(zmq::sockopt::heartbeat_ivl, o.heartbeat_ivl_ms);
+    s.set(zmq::sockopt::heartbeat_timeout, o.heartbeat_timeout_ms);
+  }
+  s.set(zmq::sockopt::connect_timeout, o.connect_timeout_ms);
   if (type == zmq::socket_type::push) s.set(zmq::sockopt::sndtimeo, o.send_timeout_ms);
   // Queue only to peers that are connected: a message for a peer that is gone is dropped and
   // counted instead of waiting in a pipe for a reconnect that may never come.

@@ -7,6 +7,7 @@
 #include "mocap/error.hpp"
 #include "mocap/net.hpp"
 #include "mocap/perturb.hpp"
+#include "mocap/security.hpp"
 #include "mocap/service.hpp"
 #include "mocap/synth.hpp"
 #include "mocap/wire.hpp"
@@ -84,11 +85,24 @@ Source make_source(const Args& args, const Model& model) {
   return s;
 }
 
+/// This process's security and peer log, for the summaries.
+struct Guards {
+  net::Security& security;
+  net::PeerMonitor& peers;
+  nlohmann::json summary(nlohmann::json s) const {
+    security.add_counters(s);
+    peers.add_counters(s);
+    return s;
+  }
+};
+
 int relay_live(const Config& config, zmq::context_t& ctx, zmq::socket_t& pub,
-               zmq::socket_t& selector, wire::Encoder& enc, const Args& args) {
+               zmq::socket_t& selector, wire::Encoder& enc, const Args& args, Guards guards) {
   const std::string endpoint = args.get_or("listen", config.input_bind);
   zmq::socket_t pull = net::open_socket(ctx, zmq::socket_type::pull, config.sockets);
+  guards.security.server(pull);  // in CURVE mode only listed camera bridges may inject clouds
   pull.bind(endpoint);
+  guards.peers.watch(pull, "input");
   net::log(kName, "bound", {{"socket", "input"}, {"endpoint", net::bound_endpoint(pull)}});
   net::print_event("ready", {{"service", kName},
                              {"clouds", net::bound_endpoint(pub)},
@@ -128,12 +142,12 @@ int relay_live(const Config& config, zmq::context_t& ctx, zmq::socket_t& pub,
       outputs.send(enc.cloud(cloud));
     }
   }
-  net::print_event("summary", {{"service", kName},
-                               {"sent", counters.sent},
-                               {"live_received", counters.live_received},
-                               {"live_invalid", counters.live_invalid},
-                               {"live_gaps", counters.live_gaps},
-                               {"selector_dropped", counters.selector_dropped}});
+  net::print_event("summary", guards.summary({{"service", kName},
+                                              {"sent", counters.sent},
+                                              {"live_received", counters.live_received},
+                                              {"live_invalid", counters.live_invalid},
+                                              {"live_gaps", counters.live_gaps},
+                                              {"selector_dropped", counters.selector_dropped}}));
   return 0;
 }
 
@@ -152,7 +166,7 @@ int drain_subscriptions(zmq::socket_t& xpub) {
 }
 
 int replay(const Config& config, const Args& args, zmq::socket_t& pub, zmq::socket_t& selector,
-           wire::Encoder& enc) {
+           wire::Encoder& enc, Guards guards) {
   const Model model = net::load_service_model(config);
   const Source source = make_source(args, model);
   const double rate =
@@ -236,10 +250,10 @@ int replay(const Config& config, const Args& args, zmq::socket_t& pub, zmq::sock
   }
 stopped:
   net::log(kName, "stopped", {{"sent", std::to_string(counters.sent)}});
-  net::print_event("summary", {{"service", kName},
-                               {"sent", counters.sent},
-                               {"selector_dropped", counters.selector_dropped},
-                               {"stream", cloud.stream}});
+  net::print_event("summary", guards.summary({{"service", kName},
+                                              {"sent", counters.sent},
+                                              {"selector_dropped", counters.selector_dropped},
+                                              {"stream", cloud.stream}}));
   return 0;
 }
 
@@ -257,22 +271,30 @@ int main(int argc, const char* const* argv) {
       throw UsageError("--replay and --synth are alternatives");
     }
     zmq::context_t ctx(1);
+    net::Security security(ctx, kName, config.security);
+    security.log_mode();
+    net::PeerMonitor peers(ctx, kName);
     // XPUB: a PUB that also tells us who subscribed (for --wait-subscribers and the log).
     zmq::socket_t pub = net::open_socket(ctx, zmq::socket_type::xpub, config.sockets);
     pub.set(zmq::sockopt::xpub_verbose, 1);  // every subscriber's join, not just the first
     pub.set(zmq::sockopt::xpub_verboser, 1);
+    security.server(pub);
     pub.bind(config.clouds_bind);
+    peers.watch(pub, "clouds");
     net::log(kName, "bound", {{"socket", "clouds"}, {"endpoint", net::bound_endpoint(pub)}});
     zmq::socket_t selector = net::open_socket(ctx, zmq::socket_type::push, config.sockets);
+    security.client(selector, net::Server::selector);
     const bool connected = net::connect_and_wait(ctx, selector, config.candidates_connect,
                                                  std::chrono::milliseconds(2000));
+    peers.watch(selector, "selector");
     net::log(kName, connected ? "selector_connected" : "selector_not_yet_connected",
              {{"endpoint", config.candidates_connect}});
     wire::Encoder enc(net::random_id());
     const bool live = args.has("listen") ||
                       (!config.input_bind.empty() && !args.has("replay") && !args.flag("synth"));
-    const int rc = live ? relay_live(config, ctx, pub, selector, enc, args)
-                        : replay(config, args, pub, selector, enc);
+    const Guards guards{security, peers};
+    const int rc = live ? relay_live(config, ctx, pub, selector, enc, args, guards)
+                        : replay(config, args, pub, selector, enc, guards);
     pub.close();
     selector.close();
     ctx.shutdown();

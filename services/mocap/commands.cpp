@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 
 #include "bench.hpp"
+#include "keygen.hpp"
 #include "mocap/args.hpp"
 #include "mocap/calibrate.hpp"
 #include "mocap/error.hpp"
@@ -30,6 +31,7 @@ commands:
   synth      write the built-in synthetic subject
   run        the whole distributed pipeline on this machine, scored against the truth
   bench      benchmarks: table1 (the original's Table 1 here), pipeline (rates, floor)
+  keygen     write a CurveZMQ key pair for a service or client
 
 Run `mocap <command> --help` for the options of one command.
 Exit codes: 0 success, 1 failure (bad file, model or data), 2 bad command line.
@@ -276,6 +278,7 @@ int run(int argc, const char* const* argv, std::ostream& out, std::ostream& err)
        {"json"},
        bench_command,
        false},
+      {"keygen", kKeygenHelp, {"out"}, {}, keygen_command, false},
       {"synth",
        kSynthHelp,
        {"output", "frames", "rate", "model-out"},

@@ -10,6 +10,7 @@
 #include "mocap/error.hpp"
 #include "mocap/net.hpp"
 #include "mocap/search.hpp"
+#include "mocap/security.hpp"
 #include "mocap/service.hpp"
 #include "mocap/wire.hpp"
 
@@ -76,17 +77,27 @@ int main(int argc, const char* const* argv) {
       names += (names.empty() ? "" : ",") + model.parts[static_cast<std::size_t>(p)].name;
 
     zmq::context_t ctx(1);
+    // Every socket here connects: in CURVE mode all three are clients.
+    net::Security security(ctx, kName, config.security);
+    security.log_mode();
+    net::PeerMonitor peers(ctx, kName);
     zmq::socket_t sub = net::open_socket(ctx, zmq::socket_type::sub, config.sockets);
     sub.set(zmq::sockopt::subscribe, "");
+    security.client(sub, net::Server::ingest);
+    peers.watch(sub, "clouds");
     sub.connect(config.clouds_connect);
     // The selector's adapted shapes, so that every searcher searches with the model it selects
     // with (see Adaptation).
     zmq::socket_t updates = net::open_socket(ctx, zmq::socket_type::sub, config.sockets);
     updates.set(zmq::sockopt::subscribe, "");
+    security.client(updates, net::Server::selector);
+    peers.watch(updates, "updates");
     updates.connect(config.updates_connect);
     zmq::socket_t push = net::open_socket(ctx, zmq::socket_type::push, config.sockets);
+    security.client(push, net::Server::selector);
     const bool connected = net::connect_and_wait(ctx, push, config.candidates_connect,
                                                  std::chrono::milliseconds(2000));
+    peers.watch(push, "candidates");
     net::log(kName, "started",
              {{"parts", names},
               {"clouds", config.clouds_connect},

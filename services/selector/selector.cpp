@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 
 #include "mocap/net.hpp"
+#include "mocap/security.hpp"
 #include "mocap/select.hpp"
 #include "mocap/service.hpp"
 #include "mocap/wire.hpp"
@@ -368,15 +369,25 @@ nlohmann::json Selector::summary() const {
 
 int Selector::run() {
   zmq::context_t ctx(1);
+  // Every socket here binds: in CURVE mode all three are servers, clients checked by ZAP.
+  net::Security security(ctx, kName, config_.security);
+  security.log_mode();
+  net::PeerMonitor peers(ctx, kName);
   zmq::socket_t pull = net::open_socket(ctx, zmq::socket_type::pull, config_.sockets);
+  security.server(pull);
   pull.bind(config_.candidates_bind);
+  peers.watch(pull, "candidates");
   // XPUB: a PUB that sees each subscriber join, so the model description goes out at once.
   zmq::socket_t pub = net::open_socket(ctx, zmq::socket_type::xpub, config_.sockets);
   pub.set(zmq::sockopt::xpub_verbose, 1);
+  security.server(pub);
   pub.bind(config_.frames_bind);
+  peers.watch(pub, "frames");
   pub_ = &pub;
   zmq::socket_t updates = net::open_socket(ctx, zmq::socket_type::pub, config_.sockets);
+  security.server(updates);
   updates.bind(config_.updates_bind);
+  peers.watch(updates, "updates");
   updates_ = &updates;
   net::log(kName, "bound",
            {{"candidates", net::bound_endpoint(pull)},
@@ -419,7 +430,10 @@ int Selector::run() {
     if (now - last_model_sent_ > std::chrono::seconds(1)) send_model();
   }
   net::log(kName, "stopped", {{"published", std::to_string(counters_.published)}});
-  net::print_event("summary", summary());
+  nlohmann::json totals = summary();
+  security.add_counters(totals);
+  peers.add_counters(totals);
+  net::print_event("summary", totals);
   pull.close();
   pub.close();
   updates.close();

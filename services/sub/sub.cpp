@@ -60,7 +60,9 @@ int main(int argc, const char* const* argv) {
       jsonl.open(record);
       if (!jsonl) throw FileError(record, "cannot open for writing");
     }
-    client::Subscriber sub(config.frames_connect, config.sockets);
+    client::Subscriber sub(config.frames_connect, config.sockets, config.security);
+    net::log(kName, "security",
+             {{"mode", config.security.secret_key_file.empty() ? "plaintext" : "curve"}});
     net::log(kName, "started", {{"frames", config.frames_connect}});
     net::print_event("ready", {{"service", kName}, {"frames", config.frames_connect}});
 
@@ -93,6 +95,7 @@ int main(int argc, const char* const* argv) {
           j["publish_ns"] = f->message.header.publish_ns;
           j["received_ns"] = f->received_ns;
           j["parts_missing"] = f->message.parts_missing;
+          j["answered"] = f->message.answered;  // per part: its set came before the deadline
           const std::string line = j.dump();
           if (args.flag("json")) std::cout << line << '\n';
           if (ext == "jsonl") jsonl << line << '\n';

@@ -44,10 +44,13 @@ struct Stats {
 
 /// Subscribes to labeled frames at `endpoint` (the config key frames_connect). The model
 /// description comes when the subscription is made and every second; frames before it are
-/// counted and skipped. Not thread-safe: use from one thread.
+/// counted and skipped. With `security` keys (curve_* config keys) it is a CURVE client of the
+/// selector; a selector that refuses the key sends nothing. Throws ConfigError on a bad key
+/// file. Not thread-safe: use from one thread.
 class Subscriber {
  public:
-  explicit Subscriber(const std::string& endpoint, const SocketOptions& options = {});
+  explicit Subscriber(const std::string& endpoint, const SocketOptions& options = {},
+                      const SecurityOptions& security = {});
   ~Subscriber();
   Subscriber(const Subscriber&) = delete;
   Subscriber& operator=(const Subscriber&) = delete;

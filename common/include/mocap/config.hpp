@@ -22,6 +22,19 @@ struct SocketOptions {
   int tcp_keepalive_cnt = 3;
   long max_msg_bytes = 8 << 20;  ///< larger messages are refused by ZeroMQ itself
   int send_timeout_ms = 0;       ///< PUSH sends never block longer than this
+  /// ZMTP heartbeats: a link that carries nothing back for heartbeat_timeout_ms is dropped and
+  /// reconnected, instead of waiting out TCP's retransmission back-off (up to minutes).
+  int heartbeat_ivl_ms = 200;
+  int heartbeat_timeout_ms = 1000;
+  int connect_timeout_ms = 250;  ///< a connect into a dead link is abandoned and retried
+};
+
+/// CurveZMQ key files (README "Security"). All empty: plaintext.
+struct SecurityOptions {
+  std::string secret_key_file;           ///< this process's secret key (mode 0600)
+  std::string ingest_public_key_file;    ///< the ingest's public key, for its clients
+  std::string selector_public_key_file;  ///< the selector's public key, for its clients
+  std::string allowed_keys_dir;          ///< servers: the client public keys admitted
 };
 
 /// Everything the services read from the config file; every key is also a flag
@@ -38,6 +51,7 @@ struct Config {
   int max_pending = 64;    ///< selector: frames waiting for candidate sets at most
   int max_points = 10000;  ///< clouds with more points are rejected
   SocketOptions sockets;
+  SecurityOptions security;
 };
 
 /// Every key of the config, as `--key-with-dashes` flags with a value, for Args.

@@ -1,0 +1,14 @@
+#pragma once
+
+#include <iosfwd>
+
+#include "mocap/args.hpp"
+
+namespace mocap::tool {
+
+extern const char* const kKeygenHelp;
+
+/// `mocap keygen --out DIR/NAME`: a CURVE key pair in NAME.public and NAME.secret (mode 0600).
+int keygen_command(const Args& args, std::ostream& out);
+
+}  // namespace mocap::tool
