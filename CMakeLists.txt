@@ -64,3 +64,6 @@ write_basic_package_version_file(${PROJECT_BINARY_DIR}/mocapConfigVersion.cmake
                                  COMPATIBILITY SameMinorVersion)
 install(FILES ${PROJECT_BINARY_DIR}/mocapConfig.cmake ${PROJECT_BINARY_DIR}/mocapConfigVersion.cmake
         DESTINATION ${MOCAP_INSTALL_CMAKEDIR})
+
+# systemd notifications, units and default configs (deploy/CMakeLists.txt).
+add_subdirectory(deploy)

@@ -36,6 +36,7 @@ set_target_properties(mocap_common PROPERTIES POSITION_INDEPENDENT_CODE ON EXPOR
 # Messaging and process helpers of the services (ZeroMQ lives here, never in mocap_common).
 add_library(mocap_net src/net.cpp src/process.cpp src/service.cpp src/security.cpp)
 add_library(mocap::net ALIAS mocap_net)
+target_sources(mocap_net PRIVATE src/notify.cpp)  # systemd notifications: see deploy/CMakeLists.txt
 target_link_libraries(mocap_net PUBLIC mocap_common cppzmq
                                 PRIVATE $<BUILD_INTERFACE:mocap_warnings>)
 set_target_properties(mocap_net PROPERTIES POSITION_INDEPENDENT_CODE ON EXPORT_NAME net)

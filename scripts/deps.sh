@@ -2,7 +2,8 @@
 # Installs the Debian 12 packages the project builds with, when any is missing.
 set -euo pipefail
 packages=(build-essential cmake ninja-build pkg-config libzmq3-dev cppzmq-dev libflatbuffers-dev
-  flatbuffers-compiler nlohmann-json3-dev doctest-dev libbenchmark-dev clang-format)
+  flatbuffers-compiler nlohmann-json3-dev doctest-dev libbenchmark-dev clang-format
+  libsystemd-dev systemd shellcheck python3 python3-yaml)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

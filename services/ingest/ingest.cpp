@@ -6,6 +6,7 @@
 
 #include "mocap/error.hpp"
 #include "mocap/net.hpp"
+#include "mocap/notify.hpp"
 #include "mocap/perturb.hpp"
 #include "mocap/security.hpp"
 #include "mocap/service.hpp"
@@ -107,6 +108,7 @@ int relay_live(const Config& config, zmq::context_t& ctx, zmq::socket_t& pub,
   net::print_event("ready", {{"service", kName},
                              {"clouds", net::bound_endpoint(pub)},
                              {"input", net::bound_endpoint(pull)}});
+  net::notify_ready();
   Counters counters;
   Outputs outputs{pub, selector, counters};
   net::SequenceTracker sequences;
@@ -115,6 +117,7 @@ int relay_live(const Config& config, zmq::context_t& ctx, zmq::socket_t& pub,
   net::Poller poller({&pull});
   zmq::message_t msg;
   while (poller.wait(std::chrono::milliseconds(1000))) {
+    net::notify_watchdog();
     if (!poller.readable(0)) continue;
     while (pull.recv(msg, zmq::recv_flags::dontwait)) {
       ++counters.live_received;
@@ -142,6 +145,7 @@ int relay_live(const Config& config, zmq::context_t& ctx, zmq::socket_t& pub,
       outputs.send(enc.cloud(cloud));
     }
   }
+  net::notify_stopping();
   net::print_event("summary", guards.summary({{"service", kName},
                                               {"sent", counters.sent},
                                               {"live_received", counters.live_received},
@@ -183,6 +187,7 @@ int replay(const Config& config, const Args& args, zmq::socket_t& pub, zmq::sock
                              {"clouds", net::bound_endpoint(pub)},
                              {"frames_in_source", source.trial.frame_count()},
                              {"rate_hz", rate}});
+  net::notify_ready();
   // Hold the first frame until the expected subscribers are there (PUB drops frames for a
   // subscriber that has not joined yet).
   int subscribers = 0;
@@ -190,6 +195,7 @@ int replay(const Config& config, const Args& args, zmq::socket_t& pub, zmq::sock
   const auto give_up = std::chrono::steady_clock::now() +
                        std::chrono::milliseconds(static_cast<long>(start_timeout * 1000));
   while (subscribers < wait_for) {
+    net::notify_watchdog();
     if (!poller.wait(std::chrono::milliseconds(100))) return 0;
     subscribers += drain_subscriptions(pub);
     if (std::chrono::steady_clock::now() > give_up) {
@@ -214,6 +220,7 @@ int replay(const Config& config, const Args& args, zmq::socket_t& pub, zmq::sock
   const auto stop_at = start + std::chrono::duration<double>(duration);
   std::size_t f = 0;
   for (std::uint64_t k = 0;; ++k) {
+    net::notify_watchdog();
     if (frame_limit && k >= frame_limit) break;
     if (f == source.trial.frame_count()) {
       if (!loop) break;
@@ -249,6 +256,7 @@ int replay(const Config& config, const Args& args, zmq::socket_t& pub, zmq::sock
     ++f;
   }
 stopped:
+  net::notify_stopping();
   net::log(kName, "stopped", {{"sent", std::to_string(counters.sent)}});
   net::print_event("summary", guards.summary({{"service", kName},
                                               {"sent", counters.sent},

@@ -9,6 +9,7 @@
 #include "mocap/distance_table.hpp"
 #include "mocap/error.hpp"
 #include "mocap/net.hpp"
+#include "mocap/notify.hpp"
 #include "mocap/search.hpp"
 #include "mocap/security.hpp"
 #include "mocap/service.hpp"
@@ -105,6 +106,7 @@ int main(int argc, const char* const* argv) {
               {"selector", connected ? "connected" : "not yet connected"}});
     net::print_event("ready",
                      {{"service", kName}, {"parts", names}, {"selector_connected", connected}});
+    net::notify_ready();
 
     // The table covers the longest seed side of the whole model, so that every searcher sees
     // exactly the table the single-process Labeler builds.
@@ -171,6 +173,7 @@ int main(int argc, const char* const* argv) {
       }
     };
     while (poller.wait(std::chrono::milliseconds(1000))) {
+      net::notify_watchdog();
       // Updates first: one due for the next cloud must be in place before it is searched.
       if (poller.readable(1)) {
         while (updates.recv(msg, zmq::recv_flags::dontwait)) on_update(msg);
@@ -247,6 +250,7 @@ int main(int argc, const char* const* argv) {
         }
       }
     }
+    net::notify_stopping();
     net::log(kName, "stopped", {{"parts", names}, {"sent", std::to_string(counters.sent)}});
     net::print_event(
         "summary",

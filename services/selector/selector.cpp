@@ -6,6 +6,7 @@
 #include <nlohmann/json.hpp>
 
 #include "mocap/net.hpp"
+#include "mocap/notify.hpp"
 #include "mocap/security.hpp"
 #include "mocap/select.hpp"
 #include "mocap/service.hpp"
@@ -398,9 +399,11 @@ int Selector::run() {
                              {"candidates", net::bound_endpoint(pull)},
                              {"frames", net::bound_endpoint(pub)},
                              {"updates", net::bound_endpoint(updates)}});
+  net::notify_ready();
   net::Poller poller({&pull, &pub});
   zmq::message_t msg;
   for (;;) {
+    net::notify_watchdog();
     auto now = Clock::now();
     auto timeout = std::chrono::milliseconds(1000);
     if (!pending_.empty()) {
@@ -429,6 +432,7 @@ int Selector::run() {
     flush(now);
     if (now - last_model_sent_ > std::chrono::seconds(1)) send_model();
   }
+  net::notify_stopping();
   net::log(kName, "stopped", {{"published", std::to_string(counters_.published)}});
   nlohmann::json totals = summary();
   security.add_counters(totals);

@@ -10,6 +10,7 @@
 #include "mocap/error.hpp"
 #include "mocap/jsonl.hpp"
 #include "mocap/net.hpp"
+#include "mocap/notify.hpp"
 #include "mocap/service.hpp"
 #include "mocap/trial.hpp"
 
@@ -65,6 +66,7 @@ int main(int argc, const char* const* argv) {
              {{"mode", config.security.secret_key_file.empty() ? "plaintext" : "curve"}});
     net::log(kName, "started", {{"frames", config.frames_connect}});
     net::print_event("ready", {{"service", kName}, {"frames", config.frames_connect}});
+    net::notify_ready();
 
     Trial trial;
     std::vector<std::string> part_names;
@@ -73,6 +75,7 @@ int main(int argc, const char* const* argv) {
     auto last_status = std::chrono::steady_clock::now();
     const bool quiet = args.flag("quiet");
     while (!net::StopSignal::requested() && (count == 0 || frames < count)) {
+      net::notify_watchdog();
       const client::Frame* f = sub.next(std::chrono::milliseconds(200));
       if (f) {
         ++frames;
@@ -122,6 +125,7 @@ int main(int argc, const char* const* argv) {
         last_status = now;
       }
     }
+    net::notify_stopping();
     if (ext == "jsonl" && !jsonl.flush()) throw FileError(record, "write failed");
     if (ext == "trc" || ext == "c3d") {
       trial.rate_hz = 240;

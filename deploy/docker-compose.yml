@@ -1,0 +1,229 @@
+# The pipeline in containers (deploy/docker/Dockerfile), one compose project per host, chosen
+# by profile (README "Deploy on several hosts"):
+#   host-a  ingest, selector, sub (a live status monitor); clients and controllers connect here
+#   host-b  the searchers of head, torso, pelvis, r_upper_arm, r_forearm, l_upper_arm
+#   host-c  the searchers of l_forearm, r_thigh, r_shank, l_thigh, l_shank
+#   all     everything on one host (MOCAP_HOST_A=127.0.0.1)
+# One searcher per part of the built-in model (`mocap-searcher --list-parts`). Each host sets its
+# profile and host A's address in deploy/.env (from deploy/docker/host.env.example):
+#   COMPOSE_PROFILES=host-b
+#   MOCAP_HOST_A=10.0.0.1
+# Host networking: every service binds or connects on the hosts' own addresses, so there is no
+# port mapping and no NAT between the hosts. The ports are variables; every other setting comes
+# from the JSON config in ${MOCAP_CONFIG_DIR} (mounted on /etc/mocap), and every config key
+# is also a flag (MOCAP_INGEST_SOURCE, MOCAP_SELECTOR_ARGS, MOCAP_SEARCHER_ARGS, MOCAP_SUB_ARGS
+# add flags). MOCAP_CURVE=1 gives each service its CurveZMQ secret key from
+# ${MOCAP_CONFIG_DIR}/keys/ (the public keys and allowed-keys directory are config keys).
+# tests/deploy/deploy_checks.py (ctest -R test_deploy_compose) checks this file against the
+# services' --help.
+name: mocap
+
+x-service: &service
+  image: ${MOCAP_IMAGE:-mocap:latest}
+  build:
+    context: ..
+    dockerfile: deploy/docker/Dockerfile
+  network_mode: host
+  # A service that fails (or is killed) comes back; `docker compose stop` stops it for good.
+  restart: unless-stopped
+  read_only: true
+  cap_drop: [ALL]
+  security_opt: ["no-new-privileges:true"]
+  # SIGTERM stops a service cleanly within linger_ms (200 ms by default).
+  stop_signal: SIGTERM
+  stop_grace_period: 10s
+  volumes:
+    - ${MOCAP_CONFIG_DIR:-./config}:/etc/mocap:ro
+
+# Searchers are healthy while connected to the ingest's clouds, the selector's PULL and the
+# selector's shape updates.
+x-searcher: &searcher
+  <<: *service
+  healthcheck:
+    test: ["CMD", "mocap-healthcheck", "connected", "${MOCAP_CLOUDS_PORT:-7101}",
+           "${MOCAP_CANDIDATES_PORT:-7102}", "${MOCAP_UPDATES_PORT:-7104}"]
+    interval: 10s
+    timeout: 5s
+    retries: 3
+    start_period: 10s
+
+services:
+  ingest:
+    <<: *service
+    profiles: [host-a, all]
+    command: >-
+      mocap-ingest --config /etc/mocap/${MOCAP_CONFIG_FILE:-mocap.json}
+      --clouds-bind tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_CLOUDS_PORT:-7101}
+      --candidates-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_CANDIDATES_PORT:-7102}
+      ${MOCAP_INGEST_SOURCE:---synth --loop}
+      ${MOCAP_CURVE:+--curve-secret-key-file /etc/mocap/keys/mocap-ingest.secret}
+    volumes:
+      - ${MOCAP_CONFIG_DIR:-./config}:/etc/mocap:ro
+      # Trials for --replay /data/FILE.
+      - ${MOCAP_DATA_DIR:-../data}:/data:ro
+    # Healthy while its PUSH to the selector is connected.
+    healthcheck:
+      test: ["CMD", "mocap-healthcheck", "connected", "${MOCAP_CANDIDATES_PORT:-7102}"]
+      interval: 10s
+      timeout: 5s
+      retries: 3
+      start_period: 10s
+
+  selector:
+    <<: *service
+    profiles: [host-a, all]
+    command: >-
+      mocap-selector --config /etc/mocap/${MOCAP_CONFIG_FILE:-mocap.json}
+      --candidates-bind tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_CANDIDATES_PORT:-7102}
+      --frames-bind tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_FRAMES_PORT:-7103}
+      --updates-bind tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_UPDATES_PORT:-7104}
+      ${MOCAP_SELECTOR_ARGS:-}
+      ${MOCAP_CURVE:+--curve-secret-key-file /etc/mocap/keys/mocap-selector.secret}
+    # Healthy while it publishes labeled frames: one must arrive within 10 s (end to end: the
+    # ingest and the searchers must be up too, or the frames come with the parts missing).
+    healthcheck:
+      test: >-
+        mocap-healthcheck frames tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_FRAMES_PORT:-7103}
+        --config /etc/mocap/${MOCAP_CONFIG_FILE:-mocap.json}
+        ${MOCAP_CURVE:+--curve-secret-key-file /etc/mocap/keys/mocap-sub.secret}
+      interval: 30s
+      timeout: 15s
+      retries: 3
+      start_period: 20s
+
+  sub:
+    <<: *service
+    profiles: [host-a, all]
+    # Live status (frames/s, latency, parts found) once a second: `docker compose logs -f sub`.
+    command: >-
+      mocap-sub --config /etc/mocap/${MOCAP_CONFIG_FILE:-mocap.json}
+      --frames-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_FRAMES_PORT:-7103}
+      ${MOCAP_SUB_ARGS:-}
+      ${MOCAP_CURVE:+--curve-secret-key-file /etc/mocap/keys/mocap-sub.secret}
+    healthcheck:
+      test: ["CMD", "mocap-healthcheck", "connected", "${MOCAP_FRAMES_PORT:-7103}"]
+      interval: 10s
+      timeout: 5s
+      retries: 3
+      start_period: 10s
+
+  searcher-head:
+    <<: *searcher
+    profiles: [host-b, all]
+    command: >-
+      mocap-searcher --config /etc/mocap/${MOCAP_CONFIG_FILE:-mocap.json} --part head
+      --clouds-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_CLOUDS_PORT:-7101}
+      --candidates-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_CANDIDATES_PORT:-7102}
+      --updates-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_UPDATES_PORT:-7104}
+      ${MOCAP_SEARCHER_ARGS:-}
+      ${MOCAP_CURVE:+--curve-secret-key-file /etc/mocap/keys/mocap-searcher.secret}
+
+  searcher-torso:
+    <<: *searcher
+    profiles: [host-b, all]
+    command: >-
+      mocap-searcher --config /etc/mocap/${MOCAP_CONFIG_FILE:-mocap.json} --part torso
+      --clouds-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_CLOUDS_PORT:-7101}
+      --candidates-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_CANDIDATES_PORT:-7102}
+      --updates-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_UPDATES_PORT:-7104}
+      ${MOCAP_SEARCHER_ARGS:-}
+      ${MOCAP_CURVE:+--curve-secret-key-file /etc/mocap/keys/mocap-searcher.secret}
+
+  searcher-pelvis:
+    <<: *searcher
+    profiles: [host-b, all]
+    command: >-
+      mocap-searcher --config /etc/mocap/${MOCAP_CONFIG_FILE:-mocap.json} --part pelvis
+      --clouds-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_CLOUDS_PORT:-7101}
+      --candidates-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_CANDIDATES_PORT:-7102}
+      --updates-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_UPDATES_PORT:-7104}
+      ${MOCAP_SEARCHER_ARGS:-}
+      ${MOCAP_CURVE:+--curve-secret-key-file /etc/mocap/keys/mocap-searcher.secret}
+
+  searcher-r-upper-arm:
+    <<: *searcher
+    profiles: [host-b, all]
+    command: >-
+      mocap-searcher --config /etc/mocap/${MOCAP_CONFIG_FILE:-mocap.json} --part r_upper_arm
+      --clouds-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_CLOUDS_PORT:-7101}
+      --candidates-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_CANDIDATES_PORT:-7102}
+      --updates-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_UPDATES_PORT:-7104}
+      ${MOCAP_SEARCHER_ARGS:-}
+      ${MOCAP_CURVE:+--curve-secret-key-file /etc/mocap/keys/mocap-searcher.secret}
+
+  searcher-r-forearm:
+    <<: *searcher
+    profiles: [host-b, all]
+    command: >-
+      mocap-searcher --config /etc/mocap/${MOCAP_CONFIG_FILE:-mocap.json} --part r_forearm
+      --clouds-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_CLOUDS_PORT:-7101}
+      --candidates-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_CANDIDATES_PORT:-7102}
+      --updates-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_UPDATES_PORT:-7104}
+      ${MOCAP_SEARCHER_ARGS:-}
+      ${MOCAP_CURVE:+--curve-secret-key-file /etc/mocap/keys/mocap-searcher.secret}
+
+  searcher-l-upper-arm:
+    <<: *searcher
+    profiles: [host-b, all]
+    command: >-
+      mocap-searcher --config /etc/mocap/${MOCAP_CONFIG_FILE:-mocap.json} --part l_upper_arm
+      --clouds-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_CLOUDS_PORT:-7101}
+      --candidates-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_CANDIDATES_PORT:-7102}
+      --updates-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_UPDATES_PORT:-7104}
+      ${MOCAP_SEARCHER_ARGS:-}
+      ${MOCAP_CURVE:+--curve-secret-key-file /etc/mocap/keys/mocap-searcher.secret}
+
+  searcher-l-forearm:
+    <<: *searcher
+    profiles: [host-c, all]
+    command: >-
+      mocap-searcher --config /etc/mocap/${MOCAP_CONFIG_FILE:-mocap.json} --part l_forearm
+      --clouds-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_CLOUDS_PORT:-7101}
+      --candidates-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_CANDIDATES_PORT:-7102}
+      --updates-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_UPDATES_PORT:-7104}
+      ${MOCAP_SEARCHER_ARGS:-}
+      ${MOCAP_CURVE:+--curve-secret-key-file /etc/mocap/keys/mocap-searcher.secret}
+
+  searcher-r-thigh:
+    <<: *searcher
+    profiles: [host-c, all]
+    command: >-
+      mocap-searcher --config /etc/mocap/${MOCAP_CONFIG_FILE:-mocap.json} --part r_thigh
+      --clouds-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_CLOUDS_PORT:-7101}
+      --candidates-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_CANDIDATES_PORT:-7102}
+      --updates-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_UPDATES_PORT:-7104}
+      ${MOCAP_SEARCHER_ARGS:-}
+      ${MOCAP_CURVE:+--curve-secret-key-file /etc/mocap/keys/mocap-searcher.secret}
+
+  searcher-r-shank:
+    <<: *searcher
+    profiles: [host-c, all]
+    command: >-
+      mocap-searcher --config /etc/mocap/${MOCAP_CONFIG_FILE:-mocap.json} --part r_shank
+      --clouds-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_CLOUDS_PORT:-7101}
+      --candidates-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_CANDIDATES_PORT:-7102}
+      --updates-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_UPDATES_PORT:-7104}
+      ${MOCAP_SEARCHER_ARGS:-}
+      ${MOCAP_CURVE:+--curve-secret-key-file /etc/mocap/keys/mocap-searcher.secret}
+
+  searcher-l-thigh:
+    <<: *searcher
+    profiles: [host-c, all]
+    command: >-
+      mocap-searcher --config /etc/mocap/${MOCAP_CONFIG_FILE:-mocap.json} --part l_thigh
+      --clouds-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_CLOUDS_PORT:-7101}
+      --candidates-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_CANDIDATES_PORT:-7102}
+      --updates-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_UPDATES_PORT:-7104}
+      ${MOCAP_SEARCHER_ARGS:-}
+      ${MOCAP_CURVE:+--curve-secret-key-file /etc/mocap/keys/mocap-searcher.secret}
+
+  searcher-l-shank:
+    <<: *searcher
+    profiles: [host-c, all]
+    command: >-
+      mocap-searcher --config /etc/mocap/${MOCAP_CONFIG_FILE:-mocap.json} --part l_shank
+      --clouds-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_CLOUDS_PORT:-7101}
+      --candidates-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_CANDIDATES_PORT:-7102}
+      --updates-connect tcp://${MOCAP_HOST_A:?set MOCAP_HOST_A to host A's address}:${MOCAP_UPDATES_PORT:-7104}
+      ${MOCAP_SEARCHER_ARGS:-}
+      ${MOCAP_CURVE:+--curve-secret-key-file /etc/mocap/keys/mocap-searcher.secret}
