@@ -398,7 +398,9 @@ def cmd_notify(args):
                 # searcher loops turn 720 times, the limit keeps pings 0.5 s apart.
                 checks.check(len(pings) >= 2, f"{name}: too few watchdog pings")
                 checks.check(len(pings) <= window / 0.5 + 1, f"{name}: pings not rate-limited")
-                checks.check(all(g >= 0.4 for g in gaps), f"{name}: pings closer than 0.5 s")
+                # Unlimited, they would come 4 ms apart; 0.25 s leaves room for a loaded machine
+                # stamping a datagram late.
+                checks.check(all(g >= 0.25 for g in gaps), f"{name}: pings closer than 0.5 s")
             checks.check(not fakes["sub"].times("WATCHDOG=1"),
                          "sub pinged for a WATCHDOG_PID that is not its own")
             for name, proc in (("sub", sub), ("searcher", sea), ("ingest", ing),
