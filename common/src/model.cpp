@@ -5,6 +5,7 @@
 #include <fstream>
 #include <map>
 #include <nlohmann/json.hpp>
+#include <unordered_map>
 
 #include "mocap/error.hpp"
 
@@ -265,9 +266,21 @@ Model model_from_json(const nlohmann::json& doc, const std::string& source) {
   if (top.number("version") != 1) throw ConfigError(source + ": unsupported model \"version\"");
   Model model;
   const auto& markers = top.array("markers");
+  if (markers.size() > kMaxParts * kMaxPartMarkers) {
+    throw ConfigError(top.path("markers") + ": more than " +
+                      std::to_string(kMaxParts * kMaxPartMarkers) + " markers");
+  }
+  // Labels are looked up once per part marker, link and range: a map keeps a model of many
+  // markers linear (Model::find_marker is a scan). The first of duplicate labels wins, as there.
+  std::unordered_map<std::string, int> marker_index;
   for (std::size_t i = 0; i < markers.size(); ++i) {
     model.markers.push_back(top.string(markers[i], source + ".markers[" + std::to_string(i) + "]"));
+    marker_index.emplace(model.markers.back(), static_cast<int>(i));
   }
+  const auto find_marker = [&marker_index](const std::string& label) {
+    const auto it = marker_index.find(label);
+    return it == marker_index.end() ? -1 : it->second;
+  };
   if (doc.contains("settings")) {
     Reader s(top.get("settings"), source + ".settings");
     auto& cs = model.settings;
@@ -283,7 +296,9 @@ Model model_from_json(const nlohmann::json& doc, const std::string& source) {
   // The parts section must agree with the marker list; reuse the parts file's checks.
   PartsSpec spec;
   const auto& parts = top.array("parts");
-  std::vector<std::vector<std::string>> link_labels;
+  if (parts.size() > kMaxParts) {
+    throw ConfigError(top.path("parts") + ": more than " + std::to_string(kMaxParts) + " parts");
+  }
   for (std::size_t i = 0; i < parts.size(); ++i) {
     const std::string at = source + ".parts[" + std::to_string(i) + "]";
     if (!parts[i].is_object()) throw ConfigError(at + ": expected an object");
@@ -293,9 +308,14 @@ Model model_from_json(const nlohmann::json& doc, const std::string& source) {
     PartSpec ps;
     ps.name = part.name;
     const auto& labels = pr.array("markers");
+    // Checked before the slots x slots matrices are allocated (validate() comes later).
+    if (labels.size() > kMaxPartMarkers) {
+      throw ConfigError(pr.path("markers") + ": more than " + std::to_string(kMaxPartMarkers) +
+                        " markers");
+    }
     for (std::size_t s = 0; s < labels.size(); ++s) {
       const std::string label = pr.string(labels[s], pr.path("markers"));
-      const int m = model.find_marker(label);
+      const int m = find_marker(label);
       if (m < 0)
         throw ConfigError(pr.path("markers") + ": \"" + label + "\" is not in \"markers\"");
       part.markers.push_back(m);
@@ -331,7 +351,7 @@ Model model_from_json(const nlohmann::json& doc, const std::string& source) {
       Reader lr(links[k], lat);
       PartLink link;
       const std::string label = lr.string(lr.get("marker"), lr.path("marker"));
-      link.marker = model.find_marker(label);
+      link.marker = find_marker(label);
       if (link.marker < 0)
         throw ConfigError(lr.path("marker") + ": unknown marker \"" + label + "\"");
       for (const auto& e : lr.array("exemplars"))
@@ -354,8 +374,8 @@ Model model_from_json(const nlohmann::json& doc, const std::string& source) {
     LinkRange r;
     const std::string a = rr.string(rr.get("a"), rr.path("a"));
     const std::string b = rr.string(rr.get("b"), rr.path("b"));
-    r.a = model.find_marker(a);
-    r.b = model.find_marker(b);
+    r.a = find_marker(a);
+    r.b = find_marker(b);
     if (r.a < 0 || r.b < 0) throw ConfigError(at + ": unknown marker");
     r.min_mm = rr.number("min_mm");
     r.max_mm = rr.number("max_mm");

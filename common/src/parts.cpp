@@ -18,6 +18,10 @@ std::vector<std::string> PartsSpec::labels() const {
 
 void validate(const PartsSpec& spec, const std::string& source) {
   if (spec.parts.empty()) throw ConfigError(source + ": \"parts\" is empty");
+  if (spec.parts.size() > kMaxParts) {
+    throw ConfigError(source + ": \"parts\" has " + std::to_string(spec.parts.size()) +
+                      " parts, more than " + std::to_string(kMaxParts));
+  }
   std::map<std::string, std::string> owner;  // label -> part
   std::set<std::string> names;
   for (const auto& part : spec.parts) {

@@ -5,6 +5,7 @@
 #include <cctype>
 #include <cerrno>
 #include <charconv>
+#include <climits>
 #include <cmath>
 #include <cstring>
 #include <fstream>
@@ -23,6 +24,9 @@ constexpr std::size_t kHeaderLines = 5;
 // otherwise ask for an enormous sample table; legitimate files stay far below this density.
 constexpr std::size_t kMaxSamplesPerByte = 64;
 constexpr std::size_t kSampleAllowance = std::size_t{1} << 20;
+// Frame numbers beyond this (35 years at 1 kHz) are corrupt: the trial's first frame plus its
+// frame count must never overflow a long in the tools that number frames from it.
+constexpr long kMaxFrameNumber = 1L << 40;
 
 std::string_view trim(std::string_view text) {
   const auto is_space = [](char c) { return c == ' ' || c == '\t' || c == '\r' || c == '\n'; };
@@ -254,6 +258,9 @@ long read_row(LineReader& lines, const std::string& line, const Header& header, 
   const std::string_view frame_text = fields.next().value_or("");
   const auto frame = parse_long(frame_text);
   if (!frame) lines.fail("Frame# " + quoted(frame_text) + " is not an integer");
+  if (*frame > kMaxFrameNumber || *frame < -kMaxFrameNumber) {
+    lines.fail("Frame# " + quoted(frame_text) + " is out of range (at most 2^40 either way)");
+  }
   const std::string_view time_text = fields.next().value_or("");
   if (!time_text.empty() && !parse_double(time_text)) {
     lines.fail("Time " + quoted(time_text) + " is not a number");
@@ -378,6 +385,11 @@ Trial read(const std::string& path) {
 
 void write(std::ostream& out, const Trial& trial, Units units, const std::string& name) {
   check_labels(trial, name);
+  const auto frames = static_cast<long>(std::min<std::size_t>(trial.frame_count(), LONG_MAX));
+  if (trial.first_frame > LONG_MAX - frames) {
+    throw FileError(name, "first frame " + std::to_string(trial.first_frame) + " plus " +
+                              std::to_string(frames) + " frames overflows the frame numbers");
+  }
   if (!std::isfinite(trial.rate_hz) || trial.rate_hz <= 0) {
     throw FileError(name, "frame rate " + std::to_string(trial.rate_hz) + " is not positive");
   }

@@ -6,6 +6,7 @@
 #include <doctest/doctest.h>
 
 #include <algorithm>
+#include <climits>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -212,9 +213,9 @@ TEST_CASE("truncated and garbage C3D files: exit 1 naming the file and offset") 
 TEST_CASE("C3D with huge counts, a wrong processor or a corrupt parameter chain") {
   const auto good = c3d::write_buffer(small_trial());
   SUBCASE("wrong processor type") {
-    for (const std::uint8_t processor : {0, 83, 87, 255}) {
+    for (const int processor : {0, 83, 87, 255}) {
       auto bytes = good;
-      bytes[512 + 3] = processor;
+      bytes[512 + 3] = static_cast<std::uint8_t>(processor);
       const std::string path = write_file("processor.c3d", bytes);
       check_bad_trial(path, "offset 515");
       CHECK_THROWS_WITH_AS(c3d::read_buffer(bytes, "p.c3d"),
@@ -425,6 +426,54 @@ TEST_CASE("model files with missing or wrong keys: exit 1 naming the file and ke
     check_bad_model(write_file("binary.model.json", read_file(kData + "/qualisys_fullbody.c3d")),
                     "invalid JSON");
   }
+}
+
+TEST_CASE("huge models and parts files are refused before anything is allocated for them") {
+  SUBCASE("a part of 60000 markers with empty matrix rows (was a 29 GB allocation)") {
+    const std::size_t n = 60000;
+    json doc = {{"format", "mocap-model"}, {"version", 1}, {"link_ranges", json::array()}};
+    json part = {{"name", "p"}, {"links", json::array()}};
+    for (std::size_t i = 0; i < n; ++i) {
+      doc["markers"].push_back("m" + std::to_string(i));
+      part["template"].push_back({0, 0, 0});
+      part["distances"].push_back(json::array());
+    }
+    part["markers"] = doc["markers"];
+    doc["parts"] = json::array({part});
+    check_bad_model(write_file("wide.model.json", doc.dump()), "more than 64 markers");
+  }
+  SUBCASE("20000 one-marker parts (parts x parts tables of 9 GB)") {
+    const std::size_t n = 20000;
+    json doc = {{"format", "mocap-model"}, {"version", 1}, {"link_ranges", json::array()}};
+    json parts_file;
+    for (std::size_t i = 0; i < n; ++i) {
+      const std::string label = "m" + std::to_string(i);
+      doc["markers"].push_back(label);
+      doc["parts"].push_back({{"name", label},
+                              {"markers", {label}},
+                              {"template", {{0, 0, 0}}},
+                              {"distances", {{0}}},
+                              {"tolerances", {{0}}},
+                              {"radius", {1}},
+                              {"links", json::array()}});
+      parts_file["parts"].push_back(
+          {{"name", label}, {"markers", {label}}, {"links", json::array()}});
+    }
+    check_bad_model(write_file("many.model.json", doc.dump()), "more than 1024 parts");
+    check_bad_parts(write_file("many.parts.json", parts_file.dump()), "more than 1024");
+  }
+}
+
+TEST_CASE("TRC frame numbers that would overflow are refused") {
+  const std::string text = read_file(kFuzz + "/regressions/trc/frame_number_overflow.trc");
+  std::istringstream in(text);
+  CHECK_THROWS_WITH_AS(trc::read(in, "big.trc"), doctest::Contains("line 6: Frame#"), FileError);
+  Trial trial;
+  trial.labels = {"A"};
+  trial.samples = {{1, 2, 3}, {1, 2, 3}};
+  trial.first_frame = LONG_MAX;
+  std::ostringstream out;
+  CHECK_THROWS_WITH_AS(trc::write(out, trial), doctest::Contains("overflows"), FileError);
 }
 
 TEST_CASE("bad configs name the file and key") {

@@ -26,6 +26,10 @@ struct PartsSpec {
 /// The most markers one part may have (fits use fixed-size buffers).
 inline constexpr std::size_t kMaxPartMarkers = 64;
 
+/// The most parts a marker set may have: models keep parts x parts tables, so a corrupt file
+/// listing a million parts must be refused, not allocated for (a crowd of 9 subjects has 103).
+inline constexpr std::size_t kMaxParts = 1024;
+
 /// Checks names: every label in exactly one part, links name known labels of other parts, part
 /// names unique and non-empty. Throws ConfigError naming the offending label or part.
 void validate(const PartsSpec& spec, const std::string& source);
