@@ -1,6 +1,7 @@
 #include "mocap/search.hpp"
 
 #include <algorithm>
+#include <climits>
 #include <cmath>
 #include <cstdint>
 
@@ -24,14 +25,21 @@ void CandidateSet::sort_and_trim(std::size_t limit) {
   size_ = std::min(size_, limit);
 }
 
+namespace {
+// Widening of a range query so that float rounding of the table never drops a pair.
+constexpr double kIndexSlackMm = 0.5;
+}  // namespace
+
 double longest_seed_side(const Model& model) {
   double longest = 0;
   for (const auto& part : model.parts) {
     for (const auto& s : part.seeds) {
-      longest = std::max({longest, part.dist(s.a, s.b) + part.tol(s.a, s.b)});
+      longest = std::max({longest, part.dist(s.a, s.b) + part.tol(s.a, s.b),
+                          part.dist(s.a, s.c) + part.tol(s.a, s.c),
+                          part.dist(s.b, s.c) + part.tol(s.b, s.c)});
     }
   }
-  return longest;
+  return longest + kIndexSlackMm;
 }
 
 double slot_misfit(const Part& part, const Candidate& c, std::size_t slot) {
@@ -186,6 +194,53 @@ void place_from_seed(const Part& part, const Cloud& cloud, const DistanceTable& 
 
 bool same_assignment(const Candidate& x, const Candidate& y) { return x.points == y.points; }
 
+/// Hash of a candidate's points: most different assignments differ in it.
+std::uint64_t points_key(const std::vector<int>& points) {
+  std::uint64_t h = 1469598103934665603ull;
+  for (const int p : points) h = (h ^ static_cast<std::uint32_t>(p)) * 1099511628211ull;
+  return h;
+}
+
+/// Three point indices (or -1) in one word; indices are below 65535.
+std::uint64_t triple_key(int p, int q, int r) {
+  auto bits = [](int v) { return static_cast<std::uint64_t>(static_cast<std::uint16_t>(v)); };
+  return bits(p) << 32 | bits(q) << 16 | bits(r);
+}
+
+// Third vertices used to be found in blocks of this many points; the order is kept.
+constexpr int kOrderBlock = 128;
+
+/// Per point, the points whose distance d from it has |d - length| <= tol (float, as the table
+/// rows hold it), ascending, as lists in scratch.start / scratch.neighbours.
+void index_neighbours(const DistanceTable& table, std::size_t points, double lo, double hi,
+                      float length, float tol, CandidateSet::Scratch& scratch) {
+  auto& pairs = scratch.pairs;
+  pairs.clear();
+  table.for_each_in_range(lo - kIndexSlackMm, hi + kIndexSlackMm,
+                          [&](const DistanceTable::Pair& p) {
+                            if (std::abs(p.length - length) <= tol) pairs.push_back(p);
+                          });
+  auto& start = scratch.start;
+  start.assign(points + 1, 0);
+  for (const auto& p : pairs) {
+    ++start[p.i + 1u];
+    ++start[p.j + 1u];
+  }
+  for (std::size_t i = 0; i < points; ++i) start[i + 1] += start[i];
+  auto& nb = scratch.neighbours;
+  nb.resize(2 * pairs.size());
+  // Placing through a running cursor per point; start is restored afterwards.
+  for (const auto& p : pairs) {
+    nb[start[p.i]++] = p.j;
+    nb[start[p.j]++] = p.i;
+  }
+  for (std::size_t i = points; i > 0; --i) start[i] = start[i - 1];
+  start[0] = 0;
+  for (std::size_t i = 0; i < points; ++i) {
+    if (start[i + 1] - start[i] > 1) std::sort(nb.begin() + start[i], nb.begin() + start[i + 1]);
+  }
+}
+
 // A fit is tight when all its observed markers but one are within this share of their radius
 // (one marker may sit on a deforming spot, such as a toe).
 constexpr double kTightMisfit = 0.5;
@@ -208,6 +263,8 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
   if (!part.rigid() || cloud.size < 3) return;
   const std::size_t n = part.size();
   const std::size_t seeds = std::min(options.max_seeds, part.seeds.size());
+  CandidateSet::Scratch& scratch = out.scratch;
+  scratch.keys.clear();
   for (std::size_t k = 0; k < seeds; ++k) {
     // Later seeds exist for when earlier ones are occluded or deformed; once some placement
     // holds every marker of the part, close to the template, they can only find it again.
@@ -225,41 +282,71 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
                sc = static_cast<std::size_t>(seed.c);
     const auto fac = static_cast<float>(dac), ftac = static_cast<float>(tac);
     const auto fbc = static_cast<float>(dbc), ftbc = static_cast<float>(tbc);
+    // Each candidate's points on this seed's vertices, to skip triangles already placed.
+    scratch.triples.clear();
+    for (std::size_t i = 0; i < out.size(); ++i) {
+      const auto& pts = out[i].points;
+      scratch.triples.push_back(triple_key(pts[sa], pts[sb], pts[sc]));
+    }
     // Triangle p-q-r placed on the seed a-b-c, vertex order as given.
     auto try_triangle = [&](int p, int q, int r) {
       if (r == p || r == q) return;
       // Another seed of this part already found the placement holding this triangle.
-      for (std::size_t i = 0; i < out.size(); ++i) {
-        const auto& pts = out[i].points;
-        if (pts[sa] == p && pts[sb] == q && pts[sc] == r) return;
+      const std::uint64_t triple = triple_key(p, q, r);
+      for (const std::uint64_t t : scratch.triples) {
+        if (t == triple) return;
       }
       Candidate& c = out.add(n);
       place_from_seed(part, cloud, table, seed, p, q, r, c);
+      const std::uint64_t key = points_key(c.points);
       for (std::size_t i = 0; i + 1 < out.size(); ++i) {
-        if (same_assignment(out[i], c)) {
+        if (scratch.keys[i] == key && same_assignment(out[i], c)) {
           out.pop();
           return;
         }
       }
+      scratch.keys.push_back(key);
+      scratch.triples.push_back(triple);
     };
+    // Third vertices: the points at the a-c length from a (from the table's range index, as a
+    // list per point), checked against the b-c length. Where the index does not reach that far,
+    // a pass over the two rows. The same tests in float as a pass over the rows would make.
+    const bool indexed = dac + tac + kIndexSlackMm <= table.max_length();
+    if (indexed) index_neighbours(table, cloud.size, dac - tac, dac + tac, fac, ftac, scratch);
+    auto& forward = scratch.forward;
+    auto& backward = scratch.backward;
     table.for_each_in_range(dab - tab, dab + tab, [&](const DistanceTable::Pair& pr) {
-      // Third vertices of both orientations of the pair in one branch-free pass over the two
-      // table rows (the search's hot loop), then the few hits one by one.
       const float* ri = table.row(pr.i);
       const float* rj = table.row(pr.j);
-      constexpr std::size_t kBlock = 128;
-      int forward[kBlock], backward[kBlock];
-      for (std::size_t start = 0; start < cloud.size; start += kBlock) {
-        const std::size_t stop = std::min(cloud.size, start + kBlock);
-        std::size_t nf = 0, nb = 0;
-        for (std::size_t r = start; r < stop; ++r) {
-          const float x = ri[r], y = rj[r];
-          forward[nf] = backward[nb] = static_cast<int>(r);
-          nf += (std::abs(x - fac) <= ftac) & (std::abs(y - fbc) <= ftbc);
-          nb += (std::abs(y - fac) <= ftac) & (std::abs(x - fbc) <= ftbc);
+      forward.clear();
+      backward.clear();
+      if (indexed) {
+        const auto& nb = scratch.neighbours;
+        for (std::uint32_t h = scratch.start[pr.i]; h < scratch.start[pr.i + 1u]; ++h) {
+          if (std::abs(rj[nb[h]] - fbc) <= ftbc) forward.push_back(nb[h]);
         }
-        for (std::size_t h = 0; h < nf; ++h) try_triangle(pr.i, pr.j, forward[h]);
-        for (std::size_t h = 0; h < nb; ++h) try_triangle(pr.j, pr.i, backward[h]);
+        for (std::uint32_t h = scratch.start[pr.j]; h < scratch.start[pr.j + 1u]; ++h) {
+          if (std::abs(ri[nb[h]] - fbc) <= ftbc) backward.push_back(nb[h]);
+        }
+      } else {
+        for (std::size_t r = 0; r < cloud.size; ++r) {
+          const float x = ri[r], y = rj[r];
+          if ((std::abs(x - fac) <= ftac) & (std::abs(y - fbc) <= ftbc))
+            forward.push_back(static_cast<int>(r));
+          if ((std::abs(y - fac) <= ftac) & (std::abs(x - fbc) <= ftbc))
+            backward.push_back(static_cast<int>(r));
+        }
+      }
+      // Tried in the order of earlier versions (blocks of kOrderBlock points, both orientations
+      // of a block before the next), which the ranking of equal scores depends on.
+      std::size_t f = 0, b = 0;
+      while (f < forward.size() || b < backward.size()) {
+        const int block = std::min(f < forward.size() ? forward[f] / kOrderBlock : INT_MAX,
+                                   b < backward.size() ? backward[b] / kOrderBlock : INT_MAX);
+        for (; f < forward.size() && forward[f] / kOrderBlock == block; ++f)
+          try_triangle(pr.i, pr.j, forward[f]);
+        for (; b < backward.size() && backward[b] / kOrderBlock == block; ++b)
+          try_triangle(pr.j, pr.i, backward[b]);
       }
     });
   }

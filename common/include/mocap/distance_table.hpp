@@ -21,6 +21,8 @@ class DistanceTable {
   void build(const Vec3* points, std::size_t count, double max_length_mm);
 
   std::size_t size() const { return count_; }
+  /// Pairs up to this length are in the range index.
+  double max_length() const { return max_length_; }
   float at(std::size_t i, std::size_t j) const { return matrix_[i * count_ + j]; }
   const float* row(std::size_t i) const { return &matrix_[i * count_]; }
 

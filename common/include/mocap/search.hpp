@@ -1,6 +1,7 @@
 #pragma once
 
 #include <cstddef>
+#include <cstdint>
 #include <vector>
 
 #include "mocap/distance_table.hpp"
@@ -42,6 +43,17 @@ class CandidateSet {
   /// Sorts by score, best first, and keeps at most `limit`.
   void sort_and_trim(std::size_t limit);
 
+  /// Buffers search_part() reuses from frame to frame, so that a steady stream allocates nothing.
+  struct Scratch {
+    std::vector<std::uint32_t> start;       ///< per point + 1: offsets into `neighbours`
+    std::vector<std::uint16_t> neighbours;  ///< per point: points at one seed side's length
+    std::vector<DistanceTable::Pair> pairs;
+    std::vector<std::uint64_t> keys;     ///< per candidate: hash of its points
+    std::vector<std::uint64_t> triples;  ///< per candidate: its points on the current seed
+    std::vector<int> forward, backward;
+  };
+  Scratch scratch;
+
  private:
   std::vector<Candidate> pool_;
   std::size_t size_ = 0;
@@ -61,7 +73,8 @@ struct SearchOptions {
 void search_part(const Model& model, int part, const Cloud& cloud, const DistanceTable& table,
                  CandidateSet& out, const SearchOptions& options = {});
 
-/// The longest distance any seed needs from the table (for DistanceTable::build).
+/// The longest distance any seed needs from the table (for DistanceTable::build): every side of
+/// every seed, with its tolerance, and a little more for rounding.
 double longest_seed_side(const Model& model);
 
 /// Distance of an observed slot's point from where the candidate's pose puts the marker, in units
