@@ -99,34 +99,20 @@ bool uses(const Candidate& c, int point) {
   return std::find(c.points.begin(), c.points.end(), point) != c.points.end();
 }
 
-/// Nearest observed point to `at` within `radius`, not already in `c`; -1 if none.
-/// `anchor` is a point of the candidate: by the triangle inequality a point within `radius` of
-/// `at` is within `radius` of |at - anchor| from it, which the table's row answers cheaply.
-int nearest_free(const Cloud& cloud, const DistanceTable& table, const Candidate& c, const Vec3& at,
-                 double radius, int anchor) {
+/// Nearest observed point to `at` within `radius`, not already in `c`; -1 if none. Among
+/// points equally near, the lowest index (as a pass over the points in order would find).
+int nearest_free(const DistanceTable& table, const Cloud& cloud, const Candidate& c, const Vec3& at,
+                 double radius) {
   int best = -1;
   double best_d2 = radius * radius;
-  const float* row = table.row(static_cast<std::size_t>(anchor));
-  const auto reach = static_cast<float>(distance(at, cloud.points[anchor]));
-  const auto slack = static_cast<float>(radius) + 1e-3f;  // float rounding of the table
-  // Branch-free pass over the row collecting the few points that may be near, then exact.
-  constexpr std::size_t kBlock = 128;
-  int near[kBlock];
-  for (std::size_t start = 0; start < cloud.size; start += kBlock) {
-    const std::size_t stop = std::min(cloud.size, start + kBlock);
-    std::size_t count = 0;
-    for (std::size_t i = start; i < stop; ++i) {
-      near[count] = static_cast<int>(i);
-      count += std::abs(row[i] - reach) <= slack;
+  table.for_each_near(at, radius, [&](std::uint32_t i) {
+    const int pi = static_cast<int>(i);
+    const double d2 = squared_distance(cloud.points[i], at);
+    if ((d2 < best_d2 || (d2 == best_d2 && best >= 0 && pi < best)) && !uses(c, pi)) {
+      best_d2 = d2;
+      best = pi;
     }
-    for (std::size_t k = 0; k < count; ++k) {
-      const double d2 = squared_distance(cloud.points[near[k]], at);
-      if (d2 < best_d2 && !uses(c, near[k])) {
-        best_d2 = d2;
-        best = near[k];
-      }
-    }
-  }
+  });
   return best;
 }
 
@@ -162,7 +148,7 @@ void place_from_seed(const Part& part, const Cloud& cloud, const DistanceTable& 
   bool grew = false;
   for (std::size_t s = 0; s < n; ++s) {
     if (c.points[s] >= 0) continue;
-    const int found = nearest_free(cloud, table, c, c.pose.apply(part.shape[s]), part.radius[s], p);
+    const int found = nearest_free(table, cloud, c, c.pose.apply(part.shape[s]), part.radius[s]);
     if (found < 0) continue;
     c.points[s] = found;
     c.positions[s] = cloud.points[found];

@@ -44,3 +44,28 @@ TEST_CASE("rebuilding with fewer points reuses the table") {
   table.build(pts.data(), 0, 100);
   CHECK(table.size() == 0);
 }
+
+TEST_CASE("near queries visit every point within the radius, never a NaN one") {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(-400, 400);
+  std::vector<Vec3> pts(300);
+  for (auto& p : pts) p = {u(rng), u(rng), u(rng)};
+  pts[11] = nan_vec();
+  pts[12] = {1e12, -1e12, 0};  // far away: shares the outermost cells
+  DistanceTable table;
+  table.build(pts.data(), pts.size(), 100);
+  for (int q = 0; q < 200; ++q) {
+    const Vec3 at{u(rng), u(rng), u(rng)};
+    const double radius = q % 2 ? 12.0 : 90.0;
+    std::set<int> got;
+    table.for_each_near(at, radius, [&](std::uint32_t i) { got.insert(static_cast<int>(i)); });
+    CHECK(got.count(11) == 0);
+    for (std::size_t i = 0; i < pts.size(); ++i) {
+      if (squared_distance(pts[i], at) <= radius * radius) CHECK(got.count(static_cast<int>(i)));
+    }
+  }
+  int visited = 0;
+  table.for_each_near(nan_vec(), 10, [&](std::uint32_t) { ++visited; });
+  table.for_each_near({0, 0, 0}, 1e9, [&](std::uint32_t) { ++visited; });  // every finite point
+  CHECK(visited == 299);
+}

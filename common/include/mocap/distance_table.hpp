@@ -1,5 +1,6 @@
 #pragma once
 
+#include <cmath>
 #include <cstdint>
 #include <vector>
 
@@ -8,7 +9,8 @@
 namespace mocap {
 
 /// All pairwise distances of one frame's points, arranged for range queries: a full matrix for
-/// O(1) look-ups and the pairs bucketed by length (counting sort, linear in the number of pairs).
+/// O(1) look-ups and the pairs bucketed by length (counting sort, linear in the number of pairs),
+/// and the points hashed into a grid for "which points are near this place".
 /// Buffers are kept between frames: after the first frames, build() does not allocate.
 class DistanceTable {
  public:
@@ -38,7 +40,33 @@ class DistanceTable {
     }
   }
 
+  /// Calls f(i) for every point that may lie within `radius` of `at` (a superset: points of
+  /// the grid cells the sphere touches; each at most once per cell, possibly more often if two
+  /// cells share a hash slot). NaN points are never visited; nothing for a non-finite `at`.
+  template <typename F>
+  void for_each_near(const Vec3& at, double radius, F&& f) const {
+    if (!is_finite(at) || !(radius >= 0) || slots_ == 0) return;
+    const long x0 = cell_of(at.x - radius), x1 = cell_of(at.x + radius);
+    const long y0 = cell_of(at.y - radius), y1 = cell_of(at.y + radius);
+    const long z0 = cell_of(at.z - radius), z1 = cell_of(at.z + radius);
+    const double cells = double(x1 - x0 + 1) * double(y1 - y0 + 1) * double(z1 - z0 + 1);
+    if (cells > double(slots_)) {  // a sphere larger than the cloud's grid: every point
+      for (const std::uint32_t i : cell_points_) f(i);
+      return;
+    }
+    for (long x = x0; x <= x1; ++x) {
+      for (long y = y0; y <= y1; ++y) {
+        for (long z = z0; z <= z1; ++z) {
+          const std::size_t h = slot_of(x, y, z);
+          for (std::uint32_t k = cell_start_[h]; k < cell_start_[h + 1]; ++k) f(cell_points_[k]);
+        }
+      }
+    }
+  }
+
   static constexpr double kBucketMm = 4.0;
+  /// Edge of a grid cell of for_each_near().
+  static constexpr double kCellMm = 48.0;
   /// The most points a frame may have: indices are 16 bits.
   static constexpr std::size_t kMaxPoints = 65535;
 
@@ -48,13 +76,29 @@ class DistanceTable {
     return b < buckets_ ? b : buckets_ - 1;
   }
 
+  static long cell_of(double v) {
+    // Far-away coordinates share the outermost cells (still a superset).
+    const double c = std::floor(v / kCellMm);
+    return static_cast<long>(c < -1e9 ? -1e9 : (c > 1e9 ? 1e9 : c));
+  }
+  std::size_t slot_of(long x, long y, long z) const {
+    const auto h = static_cast<std::uint64_t>(x) * 0x9E3779B97F4A7C15ull ^
+                   static_cast<std::uint64_t>(y) * 0xC2B2AE3D27D4EB4Full ^
+                   static_cast<std::uint64_t>(z) * 0x165667B19E3779F9ull;
+    return static_cast<std::size_t>(h >> 40) & (slots_ - 1);
+  }
+
   std::size_t count_ = 0;
   std::size_t buckets_ = 0;
   double max_length_ = 0;
   std::vector<float> matrix_;
   std::vector<Pair> pairs_;
   std::vector<Pair> scratch_;
-  std::vector<std::uint32_t> starts_;  ///< buckets_ + 1 offsets into pairs_
+  std::vector<std::uint32_t> starts_;       ///< buckets_ + 1 offsets into pairs_
+  std::size_t slots_ = 0;                   ///< grid hash slots, a power of two
+  std::vector<std::uint32_t> cell_start_;   ///< slots_ + 1 offsets into cell_points_
+  std::vector<std::uint32_t> cell_points_;  ///< finite points by slot, ascending in a slot
+  std::vector<std::uint32_t> point_slot_;
 };
 
 }  // namespace mocap
