@@ -54,7 +54,8 @@ bool qualifies(const Part& part, const Candidate& chosen, const CandidateSet& se
 }
 
 /// Moves the adapted part towards the observed shape, then back inside its bounds.
-void learn(const Part& calibrated, Part& adapted, const Candidate& c, const AdaptOptions& o) {
+void learn(const Part& calibrated, Part& adapted, const Candidate& c, const AdaptOptions& o,
+           std::vector<float>& spare) {
   const std::size_t n = adapted.size();
   // Template: the observed points in the part's frame, blended in. The pose is the least-squares
   // fit of the adapted template, so the blend keeps its centroid and, to first order, its
@@ -73,8 +74,8 @@ void learn(const Part& calibrated, Part& adapted, const Candidate& c, const Adap
   // which starts as the first shape learnt from and then tracks the shapes seen.
   const bool first = adapted.shape_exemplars.size() == calibrated.shape_exemplars.size();
   if (first) {
-    adapted.shape_exemplars.insert(adapted.shape_exemplars.begin(),
-                                   std::vector<float>(n * (n - 1) / 2));
+    spare.assign(n * (n - 1) / 2, 0.0f);
+    adapted.shape_exemplars.insert(adapted.shape_exemplars.begin(), std::move(spare));
   }
   std::vector<float>& exemplar = adapted.shape_exemplars.front();
   for (std::size_t i = 0; i < n; ++i) {
@@ -100,6 +101,13 @@ void learn(const Part& calibrated, Part& adapted, const Candidate& c, const Adap
 
 int adapt_shapes(const Model& calibrated, Model& adapted, const Labeling& labeling,
                  const std::vector<const CandidateSet*>& sets, const AdaptOptions& options) {
+  std::vector<std::vector<float>> spare(adapted.parts.size());
+  return adapt_shapes(calibrated, adapted, labeling, sets, options, spare);
+}
+
+int adapt_shapes(const Model& calibrated, Model& adapted, const Labeling& labeling,
+                 const std::vector<const CandidateSet*>& sets, const AdaptOptions& options,
+                 std::vector<std::vector<float>>& spare_exemplars) {
   if (!options.enabled || labeling.markers.size() != adapted.marker_count()) return 0;
   int learnt = 0;
   for (std::size_t p = 0; p < adapted.parts.size(); ++p) {
@@ -111,7 +119,7 @@ int adapt_shapes(const Model& calibrated, Model& adapted, const Labeling& labeli
     if (part.size() <= 3) continue;
     const Candidate* chosen = chosen_whole(adapted, labeling, p, *sets[p]);
     if (!chosen || !qualifies(part, *chosen, *sets[p], options.margin)) continue;
-    learn(calibrated.parts[p], part, *chosen, options);
+    learn(calibrated.parts[p], part, *chosen, options, spare_exemplars[p]);
     ++learnt;
   }
   return learnt;
@@ -122,19 +130,84 @@ int adapt_shapes(const Model& calibrated, Model& adapted, const Labeling& labeli
 namespace mocap {
 
 Adaptation::Adaptation(const Model& calibrated, const AdaptOptions& options)
-    : calibrated_(calibrated), learner_(calibrated), active_(calibrated), options_(options) {}
+    : calibrated_(calibrated), learner_(calibrated), active_(calibrated), options_(options) {
+  // Storage for the snapshots in flight (a few: one every `every_frames`, due `lag_frames`
+  // later), each able to hold every part, made once so that snapshots allocate nothing.
+  const std::size_t parts = calibrated.parts.size();
+  for (const auto& part : calibrated.parts) largest_part_ = std::max(largest_part_, part.size());
+  const std::size_t in_flight = static_cast<std::size_t>(std::max(1, options.lag_frames) /
+                                                         std::max(1, options.every_frames)) +
+                                3;
+  due_.reserve(in_flight);
+  spare_.reserve(in_flight);
+  part_pool_.reserve(parts * (in_flight + 2));
+  for (std::size_t i = 0; i < parts * (in_flight + 2); ++i) part_pool_.push_back(new_part_shape());
+  made_.parts.reserve(parts);
+  // Room for the run-time exemplar a part gets when it first learns, in both models.
+  reserve_runtime_exemplars();
+  for (std::size_t i = 0; i < in_flight; ++i) {
+    spare_.emplace_back();
+    spare_.back().parts.reserve(parts);
+  }
+}
+
+void Adaptation::reserve_runtime_exemplars() {
+  const std::size_t parts = calibrated_.parts.size();
+  learner_spare_.resize(parts);
+  active_spare_.resize(parts);
+  for (std::size_t p = 0; p < parts; ++p) {
+    const Part& cal = calibrated_.parts[p];
+    const std::size_t n = cal.size();
+    learner_.parts[p].shape_exemplars.reserve(cal.shape_exemplars.size() + 1);
+    active_.parts[p].shape_exemplars.reserve(cal.shape_exemplars.size() + 1);
+    learner_spare_[p].reserve(n * (n - 1) / 2);
+    active_spare_[p].reserve(n * (n - 1) / 2);
+  }
+}
+
+ShapeSnapshot::PartShape Adaptation::new_part_shape() const {
+  const std::size_t n = largest_part_;
+  ShapeSnapshot::PartShape ps;
+  ps.shape.reserve(n);
+  ps.radius.reserve(n);
+  ps.distance.reserve(n * n);
+  ps.tolerance.reserve(n * n);
+  ps.exemplar.reserve(n * n / 2);
+  return ps;
+}
+
+void Adaptation::size_parts(ShapeSnapshot& snapshot, std::size_t count) {
+  auto& parts = snapshot.parts;
+  while (parts.size() > count) {
+    part_pool_.push_back(std::move(parts.back()));
+    parts.pop_back();
+  }
+  while (parts.size() < count) {
+    if (part_pool_.empty()) {
+      parts.push_back(new_part_shape());
+    } else {
+      parts.push_back(std::move(part_pool_.back()));
+      part_pool_.pop_back();
+    }
+  }
+}
 
 void Adaptation::reset() {
   learner_ = calibrated_;
   active_ = calibrated_;
+  for (auto& s : due_) spare_.push_back(std::move(s));
   due_.clear();
+  reserve_runtime_exemplars();
   changed_ = true;
 }
 
 const Model& Adaptation::model_for(std::uint64_t frame) {
   changed_ = false;
   std::size_t used = 0;
-  while (used < due_.size() && due_[used].effective_frame <= frame) apply(due_[used++]);
+  while (used < due_.size() && due_[used].effective_frame <= frame) {
+    apply(due_[used]);
+    spare_.push_back(std::move(due_[used++]));  // its buffers serve the next schedule()
+  }
   if (used > 0) due_.erase(due_.begin(), due_.begin() + static_cast<std::ptrdiff_t>(used));
   return active_;
 }
@@ -142,37 +215,51 @@ const Model& Adaptation::model_for(std::uint64_t frame) {
 const ShapeSnapshot* Adaptation::learn(std::uint64_t frame, const Labeling& labeling,
                                        const std::vector<const CandidateSet*>& sets) {
   if (!options_.enabled) return nullptr;
-  adapt_shapes(calibrated_, learner_, labeling, sets, options_);
+  adapt_shapes(calibrated_, learner_, labeling, sets, options_, learner_spare_);
   const auto every = static_cast<std::uint64_t>(std::max(1, options_.every_frames));
   if ((frame + 1) % every != 0) return nullptr;
   made_.effective_frame = frame + static_cast<std::uint64_t>(std::max(1, options_.lag_frames));
-  made_.parts.clear();
+  // Written over the last snapshot's storage: after the first snapshots nothing is allocated.
+  std::size_t used = 0;
   for (std::size_t p = 0; p < learner_.parts.size(); ++p) {
     const Part& cal = calibrated_.parts[p];
     const Part& now = learner_.parts[p];
     if (now.distance == cal.distance && now.shape_exemplars.size() == cal.shape_exemplars.size()) {
       continue;  // nothing learnt for this part
     }
-    ShapeSnapshot::PartShape ps;
+    if (used == made_.parts.size()) size_parts(made_, used + 1);
+    ShapeSnapshot::PartShape& ps = made_.parts[used++];
     ps.part = static_cast<int>(p);
     ps.shape = now.shape;
     ps.radius = now.radius;
     ps.distance = now.distance;
     ps.tolerance = now.tolerance;
-    if (now.shape_exemplars.size() > cal.shape_exemplars.size())
+    if (now.shape_exemplars.size() > cal.shape_exemplars.size()) {
       ps.exemplar = now.shape_exemplars.front();
-    made_.parts.push_back(std::move(ps));
+    } else {
+      ps.exemplar.clear();
+    }
   }
+  size_parts(made_, used);
   if (made_.parts.empty()) return nullptr;
   schedule(made_);
   return &made_;
 }
 
 void Adaptation::schedule(const ShapeSnapshot& snapshot) {
+  // A copy in a slot of an applied snapshot, if there is one, reusing its buffers.
+  ShapeSnapshot slot;
+  if (!spare_.empty()) {
+    slot = std::move(spare_.back());
+    spare_.pop_back();
+  }
+  slot.effective_frame = snapshot.effective_frame;
+  size_parts(slot, snapshot.parts.size());
+  for (std::size_t i = 0; i < snapshot.parts.size(); ++i) slot.parts[i] = snapshot.parts[i];
   auto at = std::upper_bound(
       due_.begin(), due_.end(), snapshot.effective_frame,
       [](std::uint64_t f, const ShapeSnapshot& s) { return f < s.effective_frame; });
-  due_.insert(at, snapshot);
+  due_.insert(at, std::move(slot));
 }
 
 void Adaptation::apply(const ShapeSnapshot& snapshot) {
@@ -190,9 +277,19 @@ void Adaptation::apply(const ShapeSnapshot& snapshot) {
     part.radius = ps.radius;
     part.distance = ps.distance;
     part.tolerance = ps.tolerance;
-    part.shape_exemplars = cal.shape_exemplars;
-    if (!ps.exemplar.empty())
-      part.shape_exemplars.insert(part.shape_exemplars.begin(), ps.exemplar);
+    // The calibrated exemplars, after the run-time one if there is one. Those of an active part
+    // are only ever set here, so with one run-time exemplar already in front only it changes.
+    const bool has_runtime = part.shape_exemplars.size() == cal.shape_exemplars.size() + 1;
+    if (!ps.exemplar.empty() && has_runtime) {
+      part.shape_exemplars.front() = ps.exemplar;
+    } else {
+      part.shape_exemplars = cal.shape_exemplars;
+      if (!ps.exemplar.empty()) {
+        std::vector<float>& e = active_spare_[static_cast<std::size_t>(ps.part)];
+        e = ps.exemplar;
+        part.shape_exemplars.insert(part.shape_exemplars.begin(), std::move(e));
+      }
+    }
   }
   changed_ = true;
   ++applied_;

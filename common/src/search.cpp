@@ -7,8 +7,26 @@
 
 namespace mocap {
 
+namespace {
+
+/// Makes room for `n` elements, with as much again to spare, so that a buffer sized from each
+/// frame stops growing soon.
+template <typename T>
+void make_room(std::vector<T>& v, std::size_t n) {
+  if (v.capacity() < n) v.reserve(2 * n);
+}
+
+}  // namespace
+
 Candidate& CandidateSet::add(std::size_t slots) {
-  if (size_ == pool_.size()) pool_.emplace_back();
+  if (size_ == pool_.size()) {
+    // Grown in steps that double it, each candidate's buffers sized once for any part.
+    pool_.resize(std::max<std::size_t>(64, 2 * pool_.size()));
+    for (std::size_t i = size_; i < pool_.size(); ++i) {
+      pool_[i].points.reserve(std::max(slots, kMaxPartMarkers / 4));
+      pool_[i].positions.reserve(std::max(slots, kMaxPartMarkers / 4));
+    }
+  }
   Candidate& c = pool_[size_++];
   c.points.assign(slots, -1);
   c.positions.resize(slots);
@@ -202,11 +220,13 @@ void index_neighbours(const DistanceTable& table, std::size_t points, double lo,
                       float length, float tol, CandidateSet::Scratch& scratch) {
   auto& pairs = scratch.pairs;
   pairs.clear();
+  make_room(pairs, 8 * points);
   table.for_each_in_range(lo - kIndexSlackMm, hi + kIndexSlackMm,
                           [&](const DistanceTable::Pair& p) {
                             if (std::abs(p.length - length) <= tol) pairs.push_back(p);
                           });
   auto& start = scratch.start;
+  make_room(start, points + 1);
   start.assign(points + 1, 0);
   for (const auto& p : pairs) {
     ++start[p.i + 1u];
@@ -214,6 +234,7 @@ void index_neighbours(const DistanceTable& table, std::size_t points, double lo,
   }
   for (std::size_t i = 0; i < points; ++i) start[i + 1] += start[i];
   auto& nb = scratch.neighbours;
+  make_room(nb, std::max(2 * pairs.size(), 8 * points));
   nb.resize(2 * pairs.size());
   // Placing through a running cursor per point; start is restored afterwards.
   for (const auto& p : pairs) {
@@ -251,6 +272,10 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
   const std::size_t seeds = std::min(options.max_seeds, part.seeds.size());
   CandidateSet::Scratch& scratch = out.scratch;
   scratch.keys.clear();
+  make_room(scratch.keys, 64);
+  make_room(scratch.triples, 64);
+  make_room(scratch.forward, cloud.size);
+  make_room(scratch.backward, cloud.size);
   for (std::size_t k = 0; k < seeds; ++k) {
     // Later seeds exist for when earlier ones are occluded or deformed; once some placement
     // holds every marker of the part, close to the template, they can only find it again.

@@ -54,6 +54,13 @@ double exemplar_penalty(const PartLink& link, const Pose& pose, const Vec3& at) 
 
 std::size_t uz(int v) { return static_cast<std::size_t>(v); }
 
+/// Makes room for `n` elements, with as much again to spare, so that a buffer sized from each
+/// frame stops growing soon.
+template <typename T>
+void make_room(std::vector<T>& v, std::size_t n) {
+  if (v.capacity() < n) v.reserve(2 * n);
+}
+
 // Marks a pair term not yet computed (terms are >= 0 or +inf).
 constexpr double kNotComputed = -1.0;
 
@@ -75,11 +82,18 @@ class Chooser {
     // Parts with more markers first: they carry more geometric evidence, and in the search a
     // point two parts want counts for the one chosen first. Then fewest candidates, whose small
     // branching near the root prunes most.
-    std::stable_sort(s_.order.begin(), s_.order.end(), [&](int a, int b) {
+    // (A stable insertion sort: std::stable_sort would allocate a buffer every frame.)
+    auto before = [&](int a, int b) {
       const std::size_t na = model.parts[uz(a)].size(), nb = model.parts[uz(b)].size();
       if (na != nb) return na > nb;
       return sets[uz(a)]->size() < sets[uz(b)]->size();
-    });
+    };
+    for (std::size_t k = 1; k < s_.order.size(); ++k) {
+      const int part = s_.order[k];
+      std::size_t at = k;
+      for (; at > 0 && before(part, s_.order[at - 1]); --at) s_.order[at] = s_.order[at - 1];
+      s_.order[at] = part;
+    }
     s_.bound.assign(s_.order.size() + 1, 0);
     for (std::size_t k = s_.order.size(); k-- > 0;) {
       const auto& sc = scores_[uz(s_.order[k])];
@@ -87,6 +101,7 @@ class Chooser {
     }
     s_.chosen.assign(parts, -1);
     s_.best.assign(parts, -1);
+    make_room(s_.owner, points);
     s_.owner.assign(points, -1);
     build_pair_terms();
   }
@@ -165,6 +180,7 @@ class Chooser {
         used += sets_[a]->size() * sets_[b]->size();
       }
     }
+    make_room(s_.pair_terms, used);
     s_.pair_terms.assign(used, kNotComputed);
   }
 
@@ -271,6 +287,7 @@ bool place_loose(const Model& model, const Cloud& cloud, int part_index, SelectS
   // Per marker, the cost of every free point; then the best joint choice: both markers (at
   // their distance) before one, lower cost first.
   auto& cost = s.loose_cost;
+  make_room(cost, n * cloud.size);
   cost.assign(n * cloud.size, std::numeric_limits<double>::infinity());
   for (std::size_t slot = 0; slot < n; ++slot) {
     for (std::size_t i = 0; i < cloud.size; ++i) {
@@ -369,6 +386,7 @@ void partial_costs(const Model& model, const Cloud& cloud, const Part& part,
                    const Labeling* previous, const Labeling& out, const SelectScratch& s,
                    std::vector<double>& cost) {
   const std::size_t n = part.size();
+  make_room(cost, n * cloud.size);
   cost.assign(n * cloud.size, INFINITY);
   for (std::size_t slot = 0; slot < n; ++slot) {
     Vec3 predicted;
@@ -658,6 +676,7 @@ void select(const Model& model, const Cloud& cloud, const std::vector<const Cand
   for (std::size_t p = 0; p < model.parts.size(); ++p) {
     scores[p].clear();
     if (!sets[p]) continue;
+    make_room(scores[p], std::max<std::size_t>(sets[p]->size(), 32));
     const Part& part = model.parts[p];
     for (std::size_t i = 0; i < sets[p]->size(); ++i) {
       const Candidate& c = (*sets[p])[i];
@@ -682,6 +701,7 @@ void select(const Model& model, const Cloud& cloud, const std::vector<const Cand
   // (smallest misfit relative to the marker's radius); the other part estimates that marker.
   std::fill(scratch.owner.begin(), scratch.owner.end(), -1);
   auto& fit = scratch.owner_fit;
+  make_room(fit, cloud.size);
   fit.assign(cloud.size, INFINITY);
   for (std::size_t p = 0; p < model.parts.size(); ++p) {
     if (scratch.best[p] < 0) continue;
@@ -736,6 +756,7 @@ void select(const Model& model, const Cloud& cloud, const std::vector<const Cand
 
   refine_permutations(model, sets, scratch, out);
 
+  make_room(out.unlabeled, cloud.size);
   for (std::size_t i = 0; i < cloud.size; ++i) {
     if (scratch.owner[i] < 0) out.unlabeled.push_back(static_cast<int>(i));
   }

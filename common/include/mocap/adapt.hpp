@@ -71,9 +71,19 @@ class Adaptation {
 
  private:
   void apply(const ShapeSnapshot& snapshot);
+  void reserve_runtime_exemplars();
+  /// A part's storage, sized for the largest part.
+  ShapeSnapshot::PartShape new_part_shape() const;
+  /// Gives `snapshot` `count` parts, to and from part_pool_.
+  void size_parts(ShapeSnapshot& snapshot, std::size_t count);
   Model calibrated_, learner_, active_;
   AdaptOptions options_;
-  std::vector<ShapeSnapshot> due_;  ///< by effective frame
+  std::vector<ShapeSnapshot> due_;    ///< by effective frame
+  std::vector<ShapeSnapshot> spare_;  ///< applied snapshots, whose buffers schedule() reuses
+  std::vector<ShapeSnapshot::PartShape> part_pool_;  ///< storage of parts not in a snapshot
+  std::size_t largest_part_ = 0;
+  /// Per part, storage for the run-time exemplar learner_ and active_ get first.
+  std::vector<std::vector<float>> learner_spare_, active_spare_;
   ShapeSnapshot made_;
   bool changed_ = false;
   std::uint64_t applied_ = 0;
@@ -86,5 +96,10 @@ class Adaptation {
 /// Returns the number of parts that learnt from this frame.
 int adapt_shapes(const Model& calibrated, Model& adapted, const Labeling& labeling,
                  const std::vector<const CandidateSet*>& sets, const AdaptOptions& options = {});
+/// The same, taking a part's first run-time exemplar from `spare_exemplars` (one per part, its
+/// capacity reserved), so that learning allocates nothing.
+int adapt_shapes(const Model& calibrated, Model& adapted, const Labeling& labeling,
+                 const std::vector<const CandidateSet*>& sets, const AdaptOptions& options,
+                 std::vector<std::vector<float>>& spare_exemplars);
 
 }  // namespace mocap
