@@ -68,7 +68,10 @@ TEST_CASE("the shipped example configs are valid and list every key") {
   std::ifstream in(std::string(MOCAP_DEPLOY_DIR) + "/config/mocap.json");
   const auto doc = nlohmann::json::parse(in);
   const nlohmann::json defaults = to_json(Config{});
-  for (const auto& [key, value] : defaults.items()) {
+  for (const auto& item : defaults.items()) {
+    // Not a structured binding: INFO captures it in a lambda, which clang refuses before C++20.
+    const std::string& key = item.key();
+    const nlohmann::json& value = item.value();
     INFO(key);
     REQUIRE(doc.contains(key));
     CHECK(doc[key] == value);
