@@ -34,7 +34,8 @@ target_link_libraries(mocap_common PUBLIC nlohmann_json::nlohmann_json mocap_sch
 set_target_properties(mocap_common PROPERTIES POSITION_INDEPENDENT_CODE ON EXPORT_NAME common)
 
 # Messaging and process helpers of the services (ZeroMQ lives here, never in mocap_common).
-add_library(mocap_net src/net.cpp src/process.cpp src/service.cpp src/security.cpp)
+add_library(mocap_net src/net.cpp src/process.cpp src/service.cpp src/security.cpp
+                      src/metrics.cpp)
 add_library(mocap::net ALIAS mocap_net)
 target_sources(mocap_net PRIVATE src/notify.cpp)  # systemd notifications: see deploy/CMakeLists.txt
 target_link_libraries(mocap_net PUBLIC mocap_common cppzmq

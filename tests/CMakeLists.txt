@@ -32,6 +32,8 @@ file(GLOB e2e_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/e2e/test_*.cpp
 foreach(src ${e2e_tests})
   get_filename_component(name ${src} NAME_WE)
   mocap_add_test(${name} ${src} TIMEOUT 300)
+  # Many processes each, and deadlines: one at a time, so that they do not starve each other.
+  set_tests_properties(${name} PROPERTIES RUN_SERIAL TRUE)
   target_compile_definitions(${name} PRIVATE MOCAP_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
   target_link_libraries(${name} PRIVATE mocap::net)
   add_dependencies(${name} mocap mocap-ingest mocap-searcher mocap-selector mocap-sub)
@@ -49,9 +51,10 @@ if(MOCAP_BUILD_BENCHMARKS)
            COMMAND ${bin}/mocap bench pipeline --duration 1 --rates 240 --sustain 500
                    --sustain-duration 1)
   set_tests_properties(bench_engine_smoke bench_floor_smoke bench_table1_smoke
-                       bench_pipeline_smoke PROPERTIES TIMEOUT 300 LABELS bench)
+                       bench_pipeline_smoke PROPERTIES TIMEOUT 300 LABELS bench RUN_SERIAL TRUE)
   if(TARGET bench_scaling)
-    add_test(NAME bench_scaling_smoke COMMAND ${bin}/bench_scaling --smoke)
+    add_test(NAME bench_scaling_smoke
+             COMMAND ${bin}/bench_scaling --subjects 1,2 --frames 30 --repeat 1)
     set_tests_properties(bench_scaling_smoke PROPERTIES TIMEOUT 300 LABELS bench)
   endif()
 endif()

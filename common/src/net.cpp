@@ -175,6 +175,19 @@ std::uint64_t SequenceTracker::seen(std::uint64_t sender, std::uint64_t sequence
   return missed;
 }
 
+bool DelayTracker::stale(std::int64_t delay_ns) {
+  // Two overlapping windows: the smallest delay of the current one and of the one before, so a
+  // changed clock offset is followed within two windows.
+  next_best_ = std::min(next_best_, delay_ns);
+  if (++seen_ == kWindow) {
+    best_ = next_best_;
+    next_best_ = INT64_MAX;
+    seen_ = 0;
+  }
+  const std::int64_t floor = std::min(best_, next_best_);
+  return delay_ns - floor > limit_ns_;
+}
+
 int free_tcp_port() {
   const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
   if (fd < 0) throw std::runtime_error("socket() failed");

@@ -171,6 +171,16 @@ double ChildProcess::cpu_seconds_now() const {
   return double(utime + stime) / double(::sysconf(_SC_CLK_TCK));
 }
 
+long ChildProcess::rss_kb() const {
+  if (!running()) return 0;
+  std::FILE* f = std::fopen(("/proc/" + std::to_string(pid_) + "/statm").c_str(), "r");
+  if (!f) return 0;
+  long size = 0, resident = 0;
+  const int n = std::fscanf(f, "%ld %ld", &size, &resident);
+  std::fclose(f);
+  return n == 2 ? resident * (::sysconf(_SC_PAGESIZE) / 1024) : 0;
+}
+
 std::string executable_dir() {
   char buf[PATH_MAX];
   const ssize_t n = ::readlink("/proc/self/exe", buf, sizeof buf - 1);

@@ -342,7 +342,7 @@ void PeerMonitor::watch(zmq::socket_t& socket, const std::string& name) {
 }
 
 void PeerMonitor::add_counters(nlohmann::json& summary) const {
-  summary["peers"] = peers();
+  summary["peers"] = static_cast<std::int64_t>(peers());  // a level, not a count: a gauge
   summary["peer_connects"] = connects();
   summary["peer_losses"] = losses();
   summary["handshakes_refused"] = refused();

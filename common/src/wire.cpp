@@ -1,6 +1,9 @@
 #include "mocap/wire.hpp"
 
+#include <array>
 #include <cmath>
+#include <cstddef>
+#include <cstring>
 #include <nlohmann/json.hpp>
 
 namespace mocap::wire {
@@ -71,7 +74,15 @@ Encoder::Bytes Encoder::finish(fb::Body type, flatbuffers::Offset<void> body) {
   env.add_body_type(type);
   env.add_body(body);
   fb::FinishEnvelopeBuffer(fbb_, env.Finish());
-  return {fbb_.GetBufferPointer(), fbb_.GetSize()};
+  // The frame on the wire: the FlatBuffer, then its CRC-32 (little-endian).
+  const std::size_t n = fbb_.GetSize();
+  framed_.resize(n + kChecksumBytes);
+  std::memcpy(framed_.data(), fbb_.GetBufferPointer(), n);
+  const std::uint32_t crc = crc32(framed_.data(), n);
+  for (std::size_t k = 0; k < kChecksumBytes; ++k) {
+    framed_[n + k] = static_cast<std::uint8_t>(crc >> (8 * k));
+  }
+  return {framed_.data(), framed_.size()};
 }
 
 Encoder::Bytes Encoder::cloud(const CloudMessage& c) {
@@ -226,10 +237,55 @@ Encoder::Bytes Encoder::shapes(std::uint64_t model_id, std::uint64_t stream,
       fb::CreateShapeUpdate(fbb_, model_id, stream, snapshot.effective_frame, parts_vec).Union());
 }
 
-Received open(const void* data, std::size_t size) {
+std::uint32_t crc32(const std::uint8_t* data, std::size_t size) {
+  // IEEE 802.3 polynomial, reflected; the table is built once.
+  static const auto table = [] {
+    std::array<std::uint32_t, 256> t{};
+    for (std::uint32_t i = 0; i < 256; ++i) {
+      std::uint32_t c = i;
+      for (int k = 0; k < 8; ++k) c = (c & 1) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
+      t[i] = c;
+    }
+    return t;
+  }();
+  std::uint32_t c = 0xFFFFFFFFu;
+  for (std::size_t i = 0; i < size; ++i) c = table[(c ^ data[i]) & 0xFFu] ^ (c >> 8);
+  return c ^ 0xFFFFFFFFu;
+}
+
+void append_checksum(std::vector<std::uint8_t>& buffer) {
+  const std::uint32_t crc = crc32(buffer.data(), buffer.size());
+  for (std::size_t k = 0; k < kChecksumBytes; ++k) {
+    buffer.push_back(static_cast<std::uint8_t>(crc >> (8 * k)));
+  }
+}
+
+Received open(const void* data, std::size_t framed_size) {
   Received r;
   const auto* bytes = static_cast<const std::uint8_t*>(data);
-  if (size < 8 || !flatbuffers::BufferHasIdentifier(bytes, fb::EnvelopeIdentifier())) {
+  // FlatBuffers reads scalars in place, so the buffer must be aligned; ZeroMQ may hand over a
+  // message at any address (zero-copy receive), so a misaligned one is copied first.
+  if (reinterpret_cast<std::uintptr_t>(bytes) % alignof(std::max_align_t) != 0) {
+    thread_local std::vector<std::max_align_t> aligned;
+    aligned.resize(framed_size / sizeof(std::max_align_t) + 1);
+    std::memcpy(aligned.data(), bytes, framed_size);
+    bytes = reinterpret_cast<const std::uint8_t*>(aligned.data());
+  }
+  if (framed_size < 8 + kChecksumBytes) {
+    r.rejection = Rejection::invalid;
+    r.detail = "not a mocap message (" + std::to_string(framed_size) + " bytes)";
+    return r;
+  }
+  const std::size_t size = framed_size - kChecksumBytes;
+  std::uint32_t sent = 0;
+  for (std::size_t k = 0; k < kChecksumBytes; ++k)
+    sent |= std::uint32_t{bytes[size + k]} << (8 * k);
+  if (sent != crc32(bytes, size)) {
+    r.rejection = Rejection::invalid;
+    r.detail = "checksum mismatch (" + std::to_string(framed_size) + " bytes)";
+    return r;
+  }
+  if (!flatbuffers::BufferHasIdentifier(bytes, fb::EnvelopeIdentifier())) {
     r.rejection = Rejection::invalid;
     r.detail = "not a mocap message (" + std::to_string(size) + " bytes, no MCAP identifier)";
     return r;

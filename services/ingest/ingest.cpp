@@ -5,6 +5,7 @@
 #include <thread>
 
 #include "mocap/error.hpp"
+#include "mocap/metrics.hpp"
 #include "mocap/net.hpp"
 #include "mocap/notify.hpp"
 #include "mocap/perturb.hpp"
@@ -90,6 +91,7 @@ Source make_source(const Args& args, const Model& model) {
 struct Guards {
   net::Security& security;
   net::PeerMonitor& peers;
+  net::MetricsServer& metrics;
   nlohmann::json summary(nlohmann::json s) const {
     security.add_counters(s);
     peers.add_counters(s);
@@ -107,10 +109,19 @@ int relay_live(const Config& config, zmq::context_t& ctx, zmq::socket_t& pub,
   net::log(kName, "bound", {{"socket", "input"}, {"endpoint", net::bound_endpoint(pull)}});
   net::print_event("ready", {{"service", kName},
                              {"clouds", net::bound_endpoint(pub)},
-                             {"input", net::bound_endpoint(pull)}});
+                             {"input", net::bound_endpoint(pull)},
+                             {"metrics", guards.metrics.endpoint()}});
   net::notify_ready();
   Counters counters;
   Outputs outputs{pub, selector, counters};
+  const auto totals = [&] {
+    return guards.summary({{"service", kName},
+                           {"sent", counters.sent},
+                           {"live_received", counters.live_received},
+                           {"live_invalid", counters.live_invalid},
+                           {"live_gaps", counters.live_gaps},
+                           {"selector_dropped", counters.selector_dropped}});
+  };
   net::SequenceTracker sequences;
   net::BurstLog invalid(kName, "invalid_input");
   wire::CloudMessage cloud;
@@ -118,6 +129,7 @@ int relay_live(const Config& config, zmq::context_t& ctx, zmq::socket_t& pub,
   zmq::message_t msg;
   while (poller.wait(std::chrono::milliseconds(1000))) {
     net::notify_watchdog();
+    guards.metrics.update(totals);
     if (!poller.readable(0)) continue;
     while (pull.recv(msg, zmq::recv_flags::dontwait)) {
       ++counters.live_received;
@@ -146,12 +158,7 @@ int relay_live(const Config& config, zmq::context_t& ctx, zmq::socket_t& pub,
     }
   }
   net::notify_stopping();
-  net::print_event("summary", guards.summary({{"service", kName},
-                                              {"sent", counters.sent},
-                                              {"live_received", counters.live_received},
-                                              {"live_invalid", counters.live_invalid},
-                                              {"live_gaps", counters.live_gaps},
-                                              {"selector_dropped", counters.selector_dropped}}));
+  net::print_event("summary", totals());
   return 0;
 }
 
@@ -186,7 +193,8 @@ int replay(const Config& config, const Args& args, zmq::socket_t& pub, zmq::sock
   net::print_event("ready", {{"service", kName},
                              {"clouds", net::bound_endpoint(pub)},
                              {"frames_in_source", source.trial.frame_count()},
-                             {"rate_hz", rate}});
+                             {"rate_hz", rate},
+                             {"metrics", guards.metrics.endpoint()}});
   net::notify_ready();
   // Hold the first frame until the expected subscribers are there (PUB drops frames for a
   // subscriber that has not joined yet).
@@ -214,6 +222,12 @@ int replay(const Config& config, const Args& args, zmq::socket_t& pub, zmq::sock
   Outputs outputs{pub, selector, counters};
   wire::CloudMessage cloud;
   cloud.stream = net::random_id();
+  const auto totals = [&] {
+    return guards.summary({{"service", kName},
+                           {"sent", counters.sent},
+                           {"selector_dropped", counters.selector_dropped},
+                           {"stream", cloud.stream}});
+  };
   PerturbedFrame frame;
   const auto period = std::chrono::duration<double>(1.0 / rate);
   const auto start = std::chrono::steady_clock::now();
@@ -254,6 +268,7 @@ int replay(const Config& config, const Args& args, zmq::socket_t& pub, zmq::sock
     cloud.send_ns = net::now_ns();
     outputs.send(enc.cloud(cloud));
     ++f;
+    guards.metrics.update(totals);
   }
 stopped:
   net::notify_stopping();
@@ -282,6 +297,7 @@ int main(int argc, const char* const* argv) {
     net::Security security(ctx, kName, config.security);
     security.log_mode();
     net::PeerMonitor peers(ctx, kName);
+    net::MetricsServer metrics(kName, config.metrics_bind);
     // XPUB: a PUB that also tells us who subscribed (for --wait-subscribers and the log).
     zmq::socket_t pub = net::open_socket(ctx, zmq::socket_type::xpub, config.sockets);
     pub.set(zmq::sockopt::xpub_verbose, 1);  // every subscriber's join, not just the first
@@ -300,7 +316,7 @@ int main(int argc, const char* const* argv) {
     wire::Encoder enc(net::random_id());
     const bool live = args.has("listen") ||
                       (!config.input_bind.empty() && !args.has("replay") && !args.flag("synth"));
-    const Guards guards{security, peers};
+    const Guards guards{security, peers, metrics};
     const int rc = live ? relay_live(config, ctx, pub, selector, enc, args, guards)
                         : replay(config, args, pub, selector, enc, guards);
     pub.close();

@@ -1,5 +1,5 @@
 # The commands live in a library so that tests call them without spawning a process.
-add_library(mocap_tool STATIC commands.cpp run.cpp bench.cpp keygen.cpp)
+add_library(mocap_tool STATIC commands.cpp run.cpp bench.cpp keygen.cpp status.cpp)
 target_include_directories(mocap_tool PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(mocap_tool PUBLIC mocap::common mocap::client PRIVATE mocap_warnings)
 

@@ -17,6 +17,7 @@
 #include "mocap/labeler.hpp"
 #include "mocap/synth.hpp"
 #include "run.hpp"
+#include "status.hpp"
 
 namespace mocap::tool {
 
@@ -32,6 +33,7 @@ commands:
   run        the whole distributed pipeline on this machine, scored against the truth
   bench      benchmarks: table1 (the original's Table 1 here), pipeline (rates, floor)
   keygen     write a CurveZMQ key pair for a service or client
+  status     every service's counters, from their metrics endpoints
 
 Run `mocap <command> --help` for the options of one command.
 Exit codes: 0 success, 1 failure (bad file, model or data), 2 bad command line.
@@ -268,7 +270,7 @@ int run(int argc, const char* const* argv, std::ostream& out, std::ostream& err)
       {"run",
        kRunHelp,
        {"model", "replay", "rate", "frames", "duration", "searchers", "deadline-ms", "logs",
-        "latency-out"},
+        "latency-out", "fault-every", "fault-mode", "fault-ms"},
        {"loop", "json", "quiet"},
        run_command,
        true},
@@ -278,6 +280,8 @@ int run(int argc, const char* const* argv, std::ostream& out, std::ostream& err)
        {"json"},
        bench_command,
        false},
+      {"keygen", kKeygenHelp, {"out"}, {}, keygen_command, false},
+      {"status", kStatusHelp, {"config", "timeout-ms"}, {"json"}, status_command, false},
       {"keygen", kKeygenHelp, {"out"}, {}, keygen_command, false},
       {"synth",
        kSynthHelp,
@@ -302,7 +306,7 @@ int run(int argc, const char* const* argv, std::ostream& out, std::ostream& err)
     const Args args(argc, expanded.data(), 2,
                     it->perturb ? with(it->options, perturbation_options()) : it->options,
                     it->flags);
-    if (!args.positional().empty() && command != "bench") {
+    if (!args.positional().empty() && command != "bench" && command != "status") {
       throw UsageError("unexpected argument \"" + args.positional().front() + "\"");
     }
     return it->run(args, out);

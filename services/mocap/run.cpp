@@ -12,6 +12,7 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <ostream>
+#include <random>
 
 #include "mocap/client.hpp"
 #include "mocap/error.hpp"
@@ -39,6 +40,9 @@ and ends with a summary; Ctrl-C stops everything.
   --logs DIR          write each service's log to DIR/<service>.log (default: a temporary
                       directory, removed at the end unless a service failed)
   --latency-out FILE  also write every frame's latency to FILE (JSON, for the plots)
+  --fault-every S     every S seconds, kill (SIGKILL) or freeze (SIGSTOP) a random searcher
+  --fault-mode M      kill (then restart it) or stop (then SIGCONT); default kill
+  --fault-ms MS       how long the searcher stays down or frozen (default 1000)
   --json              print the summary as one JSON object on stdout
   --quiet             no live progress
 )";
@@ -63,6 +67,10 @@ nlohmann::json wait_ready(ChildProcess& child, const std::string& what) {
     const auto j = nlohmann::json::parse(*line, nullptr, false);
     if (j.is_object() && j.value("event", "") == "ready") return j;
   }
+}
+
+bool ingest_finished(ChildProcess& ingest) {
+  return !ingest.running() || ingest.wait(std::chrono::milliseconds(0));
 }
 
 /// The last {"event":"summary"} line a child printed, or an empty object.
@@ -140,14 +148,18 @@ nlohmann::json run_pipeline(const Args& args) {
   }
 
   std::vector<std::unique_ptr<ChildProcess>> searcher_procs;
+  std::vector<std::string> searcher_parts;
+  auto start_searcher = [&](std::size_t s) {
+    return start("mocap-searcher", "mocap-searcher-" + std::to_string(s + 1),
+                 {"--part", searcher_parts[s], "--deadline-ms", std::to_string(deadline_ms)});
+  };
   for (std::size_t s = 0; s < searchers; ++s) {
     std::string parts;
     for (std::size_t p = s; p < model.parts.size(); p += searchers) {
       parts += (parts.empty() ? "" : ",") + model.parts[p].name;
     }
-    searcher_procs.push_back(
-        start("mocap-searcher", "mocap-searcher-" + std::to_string(s + 1),
-              {"--part", parts, "--deadline-ms", std::to_string(deadline_ms)}));
+    searcher_parts.push_back(parts);
+    searcher_procs.push_back(start_searcher(s));
   }
   for (auto& s : searcher_procs) wait_ready(*s, "mocap-searcher");
 
@@ -179,6 +191,19 @@ nlohmann::json run_pipeline(const Args& args) {
     return double(self.ru_utime.tv_sec + self.ru_stime.tv_sec) +
            double(self.ru_utime.tv_usec + self.ru_stime.tv_usec) * 1e-6;
   };
+  auto rss_of = [&] {
+    nlohmann::json r = {{"ingest_kb", ingest->rss_kb()}, {"selector_kb", selector->rss_kb()}};
+    long searchers_kb = 0, largest = 0;
+    for (auto& p : searcher_procs) {
+      searchers_kb += p->rss_kb();
+      largest = std::max(largest, p->rss_kb());
+    }
+    r["searchers_kb"] = searchers_kb;
+    r["largest_searcher_kb"] = largest;
+    return r;
+  };
+  const nlohmann::json rss_start = rss_of();
+  nlohmann::json rss_end = rss_start;  ///< the last sample while the ingest still ran
   const std::vector<double> cpu_start = cpu_of();
   const double self_start = self_cpu();
   std::vector<double> cpu_end = cpu_start;
@@ -193,10 +218,45 @@ nlohmann::json run_pipeline(const Args& args) {
   auto last_frame = std::chrono::steady_clock::now();
   const auto quiet_after = std::chrono::milliseconds(static_cast<long>(deadline_ms) + 1000);
   bool interrupted = false;
+  // Fault injection (--fault-every): a random searcher is killed (SIGKILL) or frozen (SIGSTOP)
+  // for --fault-ms, then restarted or resumed; the run goes on and counts what it cost.
+  const double fault_every = args.number("fault-every", 0, 0, 1e6);
+  const std::string fault_mode = args.get_or("fault-mode", "kill");
+  if (fault_mode != "kill" && fault_mode != "stop") {
+    throw UsageError("--fault-mode must be kill or stop");
+  }
+  const auto fault_down =
+      std::chrono::milliseconds(static_cast<long>(args.number("fault-ms", 1000, 1, 1e7)));
+  std::mt19937_64 fault_rng(static_cast<std::uint64_t>(args.integer("seed", 1, 0, 1L << 62)));
+  auto next_fault = std::chrono::steady_clock::now() +
+                    std::chrono::milliseconds(static_cast<long>(fault_every * 1000));
+  bool fault_on = false;
+  std::size_t faulted = 0;
+  std::chrono::steady_clock::time_point fault_ends{};
+  std::uint64_t faults = 0;
   for (;;) {
     if (net::StopSignal::requested()) {
       interrupted = true;
       break;
+    }
+    if (fault_every > 0) {
+      const auto t = std::chrono::steady_clock::now();
+      if (!fault_on && t >= next_fault && !ingest_finished(*ingest)) {
+        faulted = std::uniform_int_distribution<std::size_t>(0, searchers - 1)(fault_rng);
+        fault_on = true;
+        searcher_procs[faulted]->signal(fault_mode == "kill" ? SIGKILL : SIGSTOP);
+        fault_ends = t + fault_down;
+        ++faults;
+      } else if (fault_on && t >= fault_ends) {
+        if (fault_mode == "kill") {
+          searcher_procs[faulted]->wait(std::chrono::milliseconds(1000));
+          searcher_procs[faulted] = start_searcher(faulted);
+        } else {
+          searcher_procs[faulted]->signal(SIGCONT);
+        }
+        fault_on = false;
+        next_fault = t + std::chrono::milliseconds(static_cast<long>(fault_every * 1000));
+      }
     }
     const client::Frame* f = sub.next(std::chrono::milliseconds(100));
     const auto now = std::chrono::steady_clock::now();
@@ -216,7 +276,7 @@ nlohmann::json run_pipeline(const Args& args) {
         scorer.add(f->labeling(), f->message.truth, no_removed, f->message.header.search_us);
       }
     }
-    const bool ingest_done = !ingest->running() || ingest->wait(std::chrono::milliseconds(0));
+    const bool ingest_done = ingest_finished(*ingest);
     const bool done = ingest_done && now - last_frame > quiet_after;
     if (!quiet && (now - last_progress > std::chrono::seconds(1) || done)) {
       const EvalResult& r = scorer.partial();
@@ -229,6 +289,9 @@ nlohmann::json run_pipeline(const Args& args) {
                          latency.end()),
                      0.5));
       std::fflush(stderr);
+    }
+    if (now - last_progress > std::chrono::seconds(1) || done) {
+      if (!ingest_done) rss_end = rss_of();
       last_progress = now;
     }
     if (done) break;
@@ -236,6 +299,14 @@ nlohmann::json run_pipeline(const Args& args) {
   if (!quiet) std::fprintf(stderr, "\n");
   cpu_end = cpu_of();
   self_end = self_cpu();
+  if (fault_on) {  // a fault still on at the end: undo it, so that the searcher stops cleanly
+    if (fault_mode == "kill") {
+      searcher_procs[faulted]->wait(std::chrono::milliseconds(1000));
+      searcher_procs[faulted] = start_searcher(faulted);
+    } else {
+      searcher_procs[faulted]->signal(SIGCONT);
+    }
+  }
   // Stop from the source down, so that every process prints its counters.
   ingest->stop();
   for (auto& s : searcher_procs) s->signal(SIGTERM);
@@ -292,6 +363,9 @@ nlohmann::json run_pipeline(const Args& args) {
       {"logs", temporary_logs && !failed ? "" : logs},
       {"failed", failed},
       {"searcher_processes", searchers},
+      {"faults_injected", faults},
+      {"rss_start", rss_start},
+      {"rss_end", rss_end},
       {"subscriber_gaps", sub.stats().gaps},
       {"interrupted", interrupted},
   };

@@ -8,6 +8,7 @@
 #include "mocap/adapt.hpp"
 #include "mocap/distance_table.hpp"
 #include "mocap/error.hpp"
+#include "mocap/metrics.hpp"
 #include "mocap/net.hpp"
 #include "mocap/notify.hpp"
 #include "mocap/search.hpp"
@@ -85,8 +86,10 @@ int main(int argc, const char* const* argv) {
     zmq::socket_t sub = net::open_socket(ctx, zmq::socket_type::sub, config.sockets);
     sub.set(zmq::sockopt::subscribe, "");
     security.client(sub, net::Server::ingest);
+    // Ready only once connected to the ingest: a restarted searcher answers the next frame.
+    const bool ingest_connected =
+        net::connect_and_wait(ctx, sub, config.clouds_connect, std::chrono::milliseconds(2000));
     peers.watch(sub, "clouds");
-    sub.connect(config.clouds_connect);
     // The selector's adapted shapes, so that every searcher searches with the model it selects
     // with (see Adaptation).
     zmq::socket_t updates = net::open_socket(ctx, zmq::socket_type::sub, config.sockets);
@@ -99,13 +102,17 @@ int main(int argc, const char* const* argv) {
     const bool connected = net::connect_and_wait(ctx, push, config.candidates_connect,
                                                  std::chrono::milliseconds(2000));
     peers.watch(push, "candidates");
+    net::MetricsServer metrics(kName, config.metrics_bind);
     net::log(kName, "started",
              {{"parts", names},
               {"clouds", config.clouds_connect},
               {"candidates", config.candidates_connect},
               {"selector", connected ? "connected" : "not yet connected"}});
-    net::print_event("ready",
-                     {{"service", kName}, {"parts", names}, {"selector_connected", connected}});
+    net::print_event("ready", {{"service", kName},
+                               {"parts", names},
+                               {"selector_connected", connected},
+                               {"ingest_connected", ingest_connected},
+                               {"metrics", metrics.endpoint()}});
     net::notify_ready();
 
     // The table covers the longest seed side of the whole model, so that every searcher sees
@@ -113,7 +120,7 @@ int main(int argc, const char* const* argv) {
     double table_length = longest_seed_side(model);
     Adaptation adaptation(model, AdaptOptions{});
     ShapeSnapshot snapshot;
-    std::uint64_t stream = 0, last_frame = 0, received_through = 0;
+    std::uint64_t stream = 0, last_frame = 0, received_through = 0, joined_at = 0;
     DistanceTable table;
     std::vector<CandidateSet> sets(parts.size());
     std::vector<const CandidateSet*> set_ptrs;
@@ -128,7 +135,7 @@ int main(int argc, const char* const* argv) {
     net::BurstLog invalid(kName, "invalid_cloud"), dropped(kName, "send_dropped");
     net::Poller poller({&sub, &updates});
     std::vector<zmq::message_t> backlog(256);  ///< clouds taken off the socket in one go
-    const auto stale_ns = static_cast<std::int64_t>(config.deadline_ms * 1e6);
+    net::DelayTracker delay(static_cast<std::int64_t>(config.deadline_ms * 1e6));
     const auto stale_wait = std::chrono::microseconds(static_cast<long>(config.deadline_ms * 1000));
     net::BurstLog skipped(kName, "skipped_stale");
     zmq::message_t msg;
@@ -157,6 +164,10 @@ int main(int argc, const char* const* argv) {
     auto wait_for_snapshot = [&](std::uint64_t frame) {
       const std::uint64_t need = adaptation.needed_for(frame);
       if (need <= received_through) return;
+      // A snapshot made before this searcher saw the stream (it joined late) never comes; the
+      // next one carries the whole learnt state.
+      const auto lag = static_cast<std::uint64_t>(adaptation.options().lag_frames);
+      if (need < joined_at + lag) return;
       zmq::pollitem_t item{updates.handle(), 0, ZMQ_POLLIN, 0};
       const auto give_up = std::chrono::steady_clock::now() + stale_wait;
       while (received_through < need && !net::StopSignal::requested()) {
@@ -172,7 +183,28 @@ int main(int argc, const char* const* argv) {
         zmq_poll(&item, 1, static_cast<long>(left.count()));
       }
     };
+    net::Histogram compute;  ///< table and search of this process's parts, per cloud
+    const auto totals = [&] {
+      nlohmann::json t = {
+          {"service", kName},
+          {"parts", names},
+          {"received", counters.received},
+          {"sent", counters.sent},
+          {"invalid", counters.invalid},
+          {"dropped", counters.dropped},
+          {"gaps", counters.gaps},
+          {"shape_updates", counters.shape_updates},
+          {"late_updates", counters.late_updates},
+          {"skipped_stale", counters.skipped_stale},
+          {"update_timeouts", counters.update_timeouts},
+          {"compute_us_mean",
+           counters.received ? counters.compute_us_total / double(counters.received) : 0}};
+      security.add_counters(t);
+      peers.add_counters(t);
+      return t;
+    };
     while (poller.wait(std::chrono::milliseconds(1000))) {
+      metrics.update(totals, {{"compute", &compute}});
       net::notify_watchdog();
       // Updates first: one due for the next cloud must be in place before it is searched.
       if (poller.readable(1)) {
@@ -180,19 +212,14 @@ int main(int argc, const char* const* argv) {
       }
       if (!poller.readable(0)) continue;
       // Take everything queued, then search only the clouds that can still make the selector's
-      // deadline: one older than the newest queued by more than deadline_ms would be published
-      // without this part anyway (overload policy: skip stale frames, never queue them).
+      // deadline (overload policy: skip stale frames, never work through a queue of them). A
+      // cloud's age is its delay beyond the smallest delay seen lately, so the clocks of the
+      // ingest's host and this one need not agree.
       std::size_t queued = 0;
       while (queued < backlog.size() && sub.recv(backlog[queued], zmq::recv_flags::dontwait)) {
         ++queued;
       }
-      std::int64_t newest = std::numeric_limits<std::int64_t>::min();
-      for (std::size_t q = 0; q < queued; ++q) {
-        const wire::Received r = wire::open(backlog[q].data(), backlog[q].size());
-        if (r.type() == fb::Body::MarkerCloud) {
-          newest = std::max(newest, r.envelope->body_as_MarkerCloud()->capture_ns());
-        }
-      }
+      const std::int64_t arrived_ns = net::now_ns();
       for (std::size_t q = 0; q < queued; ++q) {
         const zmq::message_t& cloud_msg = backlog[q];
         const std::int64_t received_ns = net::now_ns();
@@ -205,10 +232,9 @@ int main(int argc, const char* const* argv) {
           detail = "expected a MarkerCloud";
         }
         if (why == wire::Rejection::none &&
-            r.envelope->body_as_MarkerCloud()->capture_ns() < newest - stale_ns) {
+            delay.stale(arrived_ns - r.envelope->body_as_MarkerCloud()->capture_ns())) {
           ++counters.skipped_stale;
-          skipped.hit(
-              "overloaded: skipped a cloud older than the newest by more than the deadline");
+          skipped.hit("overloaded: skipped a cloud older than the deadline");
           continue;
         }
         if (why == wire::Rejection::none) {
@@ -225,6 +251,7 @@ int main(int argc, const char* const* argv) {
           stream = cloud.stream;  // a new run of the source: back to the calibrated shapes
           adaptation.reset();
           received_through = 0;
+          joined_at = cloud.frame;
         }
         wait_for_snapshot(cloud.frame);
         last_frame = cloud.frame;
@@ -237,6 +264,7 @@ int main(int argc, const char* const* argv) {
         const float compute_us =
             std::chrono::duration<float, std::micro>(std::chrono::steady_clock::now() - t0).count();
         counters.compute_us_total += compute_us;
+        compute.observe(compute_us);
         const wire::BatchHeader h{cloud.frame, cloud.stream, model_id,
                                   compute_us,  received_ns,  net::now_ns()};
         const auto bytes = enc.candidates(h, set_ptrs.data(), set_ptrs.size());
@@ -252,21 +280,7 @@ int main(int argc, const char* const* argv) {
     }
     net::notify_stopping();
     net::log(kName, "stopped", {{"parts", names}, {"sent", std::to_string(counters.sent)}});
-    net::print_event(
-        "summary",
-        {{"service", kName},
-         {"parts", names},
-         {"received", counters.received},
-         {"sent", counters.sent},
-         {"invalid", counters.invalid},
-         {"dropped", counters.dropped},
-         {"gaps", counters.gaps},
-         {"shape_updates", counters.shape_updates},
-         {"late_updates", counters.late_updates},
-         {"skipped_stale", counters.skipped_stale},
-         {"update_timeouts", counters.update_timeouts},
-         {"compute_us_mean",
-          counters.received ? counters.compute_us_total / double(counters.received) : 0}});
+    net::print_event("summary", totals());
     sub.close();
     updates.close();
     push.close();

@@ -5,6 +5,7 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 
+#include "mocap/metrics.hpp"
 #include "mocap/net.hpp"
 #include "mocap/notify.hpp"
 #include "mocap/security.hpp"
@@ -120,6 +121,7 @@ class Selector {
   std::vector<int> touched_;
   std::string detail_;
   Counters counters_;
+  net::Histogram latency_;  ///< capture stamp to publish
   net::SequenceTracker cloud_seq_, batch_seq_;
   net::BurstLog invalid_log_, late_log_, model_log_;
   Clock::time_point last_model_sent_{};
@@ -326,6 +328,7 @@ void Selector::publish(Pending& p) {
           .count();
   current_.times = {0, p.search_us, h.select_us};
   h.publish_ns = net::now_ns();
+  latency_.observe(double(h.publish_ns - h.capture_ns) / 1000.0);
   const auto bytes = enc_.frame(h, current_, p.answered, p.cloud.truth);
   if (!pub_->send(zmq::const_buffer(bytes.data, bytes.size), zmq::send_flags::dontwait)) {
     ++counters_.send_failed;
@@ -390,6 +393,13 @@ int Selector::run() {
   updates.bind(config_.updates_bind);
   peers.watch(updates, "updates");
   updates_ = &updates;
+  net::MetricsServer metrics(kName, config_.metrics_bind);
+  const auto totals = [&] {
+    nlohmann::json t = summary();
+    security.add_counters(t);
+    peers.add_counters(t);
+    return t;
+  };
   net::log(kName, "bound",
            {{"candidates", net::bound_endpoint(pull)},
             {"frames", net::bound_endpoint(pub)},
@@ -398,7 +408,8 @@ int Selector::run() {
   net::print_event("ready", {{"service", kName},
                              {"candidates", net::bound_endpoint(pull)},
                              {"frames", net::bound_endpoint(pub)},
-                             {"updates", net::bound_endpoint(updates)}});
+                             {"updates", net::bound_endpoint(updates)},
+                             {"metrics", metrics.endpoint()}});
   net::notify_ready();
   net::Poller poller({&pull, &pub});
   zmq::message_t msg;
@@ -431,13 +442,11 @@ int Selector::run() {
     now = Clock::now();
     flush(now);
     if (now - last_model_sent_ > std::chrono::seconds(1)) send_model();
+    metrics.update(totals, {{"publish_latency", &latency_}});
   }
   net::notify_stopping();
   net::log(kName, "stopped", {{"published", std::to_string(counters_.published)}});
-  nlohmann::json totals = summary();
-  security.add_counters(totals);
-  peers.add_counters(totals);
-  net::print_event("summary", totals);
+  net::print_event("summary", totals());
   pull.close();
   pub.close();
   updates.close();

@@ -9,6 +9,7 @@
 #include "mocap/client.hpp"
 #include "mocap/error.hpp"
 #include "mocap/jsonl.hpp"
+#include "mocap/metrics.hpp"
 #include "mocap/net.hpp"
 #include "mocap/notify.hpp"
 #include "mocap/service.hpp"
@@ -65,7 +66,11 @@ int main(int argc, const char* const* argv) {
     net::log(kName, "security",
              {{"mode", config.security.secret_key_file.empty() ? "plaintext" : "curve"}});
     net::log(kName, "started", {{"frames", config.frames_connect}});
-    net::print_event("ready", {{"service", kName}, {"frames", config.frames_connect}});
+    net::MetricsServer metrics(kName, config.metrics_bind);
+    net::Histogram latency;  ///< capture stamp to receipt
+    net::print_event(
+        "ready",
+        {{"service", kName}, {"frames", config.frames_connect}, {"metrics", metrics.endpoint()}});
     net::notify_ready();
 
     Trial trial;
@@ -77,6 +82,17 @@ int main(int argc, const char* const* argv) {
     while (!net::StopSignal::requested() && (count == 0 || frames < count)) {
       net::notify_watchdog();
       const client::Frame* f = sub.next(std::chrono::milliseconds(200));
+      metrics.update(
+          [&] {
+            const auto& st = sub.stats();
+            return nlohmann::json{{"service", kName},
+                                  {"frames", frames},
+                                  {"gaps", st.gaps},
+                                  {"invalid", st.invalid},
+                                  {"wrong_version", st.wrong_version},
+                                  {"before_model", st.before_model}};
+          },
+          {{"latency", &latency}});
       if (f) {
         ++frames;
         ++window_frames;
@@ -84,6 +100,7 @@ int main(int argc, const char* const* argv) {
         const double lat = f->latency_us();
         window.push_back(lat);
         all_latency.push_back(lat);
+        latency.observe(lat);
         points += f->message.header.point_count;
         labeled += f->message.header.point_count - l.unlabeled.size();
         for (const auto& p : l.parts) parts_found += p.found ? 1 : 0;

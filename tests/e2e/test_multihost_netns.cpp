@@ -226,8 +226,9 @@ TEST_CASE("four hosts: labeled as on one machine, and a 2 s cable cut on a searc
     auto sub = start("d", "mocap-sub", model_path,
                      {"--record", recorded, "--count", std::to_string(frames), "--quiet"});
     REQUIRE(!event(*sub, "ready", seconds(10)).is_null());
-    auto b = start("b", "mocap-searcher", model_path, {"--part", split.b});
-    auto c = start("c", "mocap-searcher", model_path, {"--part", split.c});
+    // The searchers skip clouds older than the deadline behind the newest: same deadline.
+    auto b = start("b", "mocap-searcher", model_path, {"--part", split.b, "--deadline-ms", "5000"});
+    auto c = start("c", "mocap-searcher", model_path, {"--part", split.c, "--deadline-ms", "5000"});
     REQUIRE(!event(*b, "ready", seconds(10)).is_null());
     REQUIRE(!event(*c, "ready", seconds(10)).is_null());
     auto ingest =

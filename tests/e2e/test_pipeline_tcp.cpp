@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include "commands.hpp"
+#include "e2e.hpp"
 #include "mocap/calibrate.hpp"
 #include "mocap/client.hpp"
 #include "mocap/net.hpp"
@@ -23,98 +24,7 @@ namespace fs = std::filesystem;
 using std::chrono::milliseconds;
 using std::chrono::seconds;
 
-namespace {
-
-std::string bin(const char* program) { return std::string(MOCAP_BIN_DIR) + "/" + program; }
-std::string data(const char* f) { return std::string(MOCAP_DATA_DIR) + "/" + f; }
-
-struct TempDir {
-  fs::path path;
-  TempDir() {
-    char tmpl[] = "/tmp/mocap-e2e-XXXXXX";
-    path = ::mkdtemp(tmpl);
-  }
-  ~TempDir() { fs::remove_all(path); }
-  std::string file(const char* name) const { return (path / name).string(); }
-};
-
-/// The endpoints of one pipeline, on free loopback ports.
-struct Endpoints {
-  net::LoopbackEndpoints ep = net::LoopbackEndpoints::pick();
-  std::string frames = ep.frames;
-
-  std::vector<std::string> args(const char* program, const std::string& model,
-                                std::vector<std::string> extra) const {
-    std::vector<std::string> a = {bin(program), "--model", model};
-    const auto flags = ep.flags();
-    a.insert(a.end(), flags.begin(), flags.end());
-    a.insert(a.end(), extra.begin(), extra.end());
-    return a;
-  }
-};
-
-nlohmann::json event(ChildProcess& p, const std::string& name, milliseconds timeout) {
-  const auto end = std::chrono::steady_clock::now() + timeout;
-  while (std::chrono::steady_clock::now() < end) {
-    auto line = p.read_line(milliseconds(200));
-    if (!line) continue;
-    auto j = nlohmann::json::parse(*line, nullptr, false);
-    if (j.is_object() && j.value("event", "") == name) return j;
-  }
-  return nullptr;
-}
-
-nlohmann::json last_event(const ChildProcess& p, const std::string& name) {
-  for (auto it = p.lines().rbegin(); it != p.lines().rend(); ++it) {
-    auto j = nlohmann::json::parse(*it, nullptr, false);
-    if (j.is_object() && j.value("event", "") == name) return j;
-  }
-  return nullptr;
-}
-
-std::string hamner_model(const TempDir& dir) {
-  std::vector<CalibrationInput> inputs;
-  inputs.push_back({"static", read_trial(data("hamner_static.trc"))});
-  inputs.push_back({"running", slice(read_trial(data("hamner_running.trc")), {0, 119})});
-  const Model model =
-      calibrate(load_parts(std::string(MOCAP_MODELS_DIR) + "/hamner41.parts.json"), inputs);
-  const std::string path = dir.file("hamner.model.json");
-  save_model(path, model);
-  return path;
-}
-
-std::vector<nlohmann::json> read_jsonl(const std::string& path) {
-  std::ifstream in(path);
-  std::vector<nlohmann::json> out;
-  for (std::string line; std::getline(in, line);) out.push_back(nlohmann::json::parse(line));
-  return out;
-}
-
-/// Labels, statuses, point indices and unlabeled points equal; positions equal to 1e-6 mm.
-void check_same_labels(const nlohmann::json& got, const nlohmann::json& want) {
-  REQUIRE(got["markers"].size() == want["markers"].size());
-  for (std::size_t m = 0; m < want["markers"].size(); ++m) {
-    const auto& g = got["markers"][m];
-    const auto& w = want["markers"][m];
-    CHECK(g["label"] == w["label"]);
-    CHECK(g["status"] == w["status"]);
-    CHECK(g["point"] == w["point"]);
-    if (w["position"].is_null()) {
-      CHECK(g["position"].is_null());
-    } else {
-      for (int k = 0; k < 3; ++k) {
-        CHECK(g["position"][k].get<double>() ==
-              doctest::Approx(w["position"][k].get<double>()).epsilon(1e-9));
-      }
-    }
-  }
-  CHECK(got["unlabeled"] == want["unlabeled"]);
-  for (std::size_t p = 0; p < want["parts"].size(); ++p) {
-    CHECK(got["parts"][p]["found"] == want["parts"][p]["found"]);
-  }
-}
-
-}  // namespace
+using namespace e2e;
 
 TEST_CASE("hamner replayed through eleven-plus searcher processes is labeled as mocap label does") {
   TempDir dir;

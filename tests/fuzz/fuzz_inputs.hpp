@@ -104,7 +104,10 @@ inline void wire_input(const std::uint8_t* data, std::size_t size) {
   const WireContext& context = wire_context();
   // The services receive into ZeroMQ's buffers; a copy of exactly `size` bytes lets ASan see
   // any read past the end.
-  const std::vector<std::uint8_t> bytes(data, data + size);
+  // The input is taken as the FlatBuffer and given a valid checksum, so that the fuzzer works on
+  // the verifier and the readers rather than on the CRC (which rejects any change by itself).
+  std::vector<std::uint8_t> bytes(data, data + size);
+  wire::append_checksum(bytes);
   const wire::Received received = wire::open(bytes.data(), bytes.size());
   if (received.rejection != wire::Rejection::none) return;
   const fb::Envelope& envelope = *received.envelope;

@@ -66,6 +66,19 @@ TEST_CASE("a cloud survives the round trip and numbers its messages") {
   }
 }
 
+TEST_CASE("any flipped bit is caught by the checksum") {
+  wire::Encoder enc(1);
+  wire::CloudMessage c;
+  c.frame = 12;
+  c.points.assign(10, Vec3{100, 200, 300});
+  const auto good = copy(enc.cloud(c));
+  for (std::size_t byte = 0; byte < good.size(); ++byte) {
+    auto bad = good;
+    bad[byte] ^= 0x10;
+    CHECK(wire::open(bad.data(), bad.size()).rejection == wire::Rejection::invalid);
+  }
+}
+
 TEST_CASE("truncated, bit-flipped, foreign and empty buffers are rejected, never read") {
   wire::Encoder enc(1);
   wire::CloudMessage c;
@@ -99,7 +112,9 @@ TEST_CASE("a message of another schema version is rejected with the version name
   const auto cloud = fb::CreateMarkerCloud(fbb, 1);
   fb::FinishEnvelopeBuffer(fbb, fb::CreateEnvelope(fbb, wire::kSchemaVersion + 1, 0, 0,
                                                    fb::Body::MarkerCloud, cloud.Union()));
-  const wire::Received r = wire::open(fbb.GetBufferPointer(), fbb.GetSize());
+  std::vector<std::uint8_t> framed(fbb.GetBufferPointer(), fbb.GetBufferPointer() + fbb.GetSize());
+  wire::append_checksum(framed);
+  const wire::Received r = wire::open(framed.data(), framed.size());
   CHECK(r.rejection == wire::Rejection::wrong_version);
   CHECK(r.detail.find(std::to_string(wire::kSchemaVersion + 1)) != std::string::npos);
 }

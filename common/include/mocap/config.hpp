@@ -49,7 +49,12 @@ struct Config {
   std::string input_bind;  ///< ingest's live input (PULL); empty: not listening
   double deadline_ms = 5;  ///< selector: publish this long after the cloud, answered or not
   int max_pending = 64;    ///< selector: frames waiting for candidate sets at most
-  int max_points = 10000;  ///< clouds with more points are rejected
+  /// Clouds with more points are rejected: the distance table is points x points (2000 points:
+  /// 16 MB a searcher), far above any real scene (8 subjects with ghosts: about 500).
+  int max_points = 2000;
+
+  std::string metrics_bind;      ///< Prometheus text on http://HOST:PORT/metrics; empty: off
+  std::string status_endpoints;  ///< mocap status: every service's metrics HOST:PORT, with commas
   SocketOptions sockets;
   SecurityOptions security;
 };

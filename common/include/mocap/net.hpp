@@ -76,6 +76,22 @@ class SequenceTracker {
   std::uint64_t gaps_ = 0, restarts_ = 0;
 };
 
+/// Tells a stale message from a fresh one by its delay (receipt minus the sender's stamp), over
+/// the smallest delay seen in the last few thousand messages: a constant clock offset between
+/// the hosts cancels out, so the clocks need not be synchronised.
+class DelayTracker {
+ public:
+  explicit DelayTracker(std::int64_t limit_ns) : limit_ns_(limit_ns) {}
+  /// True when this message is more than the limit later than the quickest one lately.
+  bool stale(std::int64_t delay_ns);
+
+ private:
+  static constexpr int kWindow = 4096;
+  std::int64_t limit_ns_;
+  std::int64_t best_ = INT64_MAX, next_best_ = INT64_MAX;
+  int seen_ = 0;
+};
+
 /// A TCP port on 127.0.0.1 that is free now (the kernel's choice), for tests and `mocap run`.
 int free_tcp_port();
 

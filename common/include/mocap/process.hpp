@@ -36,6 +36,8 @@ class ChildProcess {
   double cpu_seconds() const { return cpu_seconds_; }
   /// CPU time used so far by the running child (from /proc; 0 when it cannot be read).
   double cpu_seconds_now() const;
+  /// Resident memory of the running child, kB (from /proc; 0 when it cannot be read).
+  long rss_kb() const;
   pid_t pid() const { return pid_; }
   int stdout_fd() const { return out_fd_; }
 

@@ -87,7 +87,7 @@ class PeerMonitor {
   std::uint64_t connects() const { return connects_; }
   std::uint64_t losses() const { return losses_; }
   std::uint64_t refused() const { return refused_; }
-  /// Adds `peers`, `peer_connects`, `peer_losses`, `handshakes_refused` to a summary.
+  /// Adds `peers` (connected now), `peer_connects`, `peer_losses`, `handshakes_refused`.
   void add_counters(nlohmann::json& summary) const;
 
  private:

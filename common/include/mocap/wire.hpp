@@ -20,6 +20,14 @@ namespace mocap::wire {
 /// Changes only when a schema change is not backward compatible.
 inline constexpr std::uint16_t kSchemaVersion = 1;
 
+/// Every message is one ZeroMQ frame: the FlatBuffer Envelope followed by the CRC-32 of its
+/// bytes (4 bytes, little-endian), so that a corrupted buffer that still verifies as FlatBuffers
+/// (a flipped frame number, say) is rejected too.
+inline constexpr std::size_t kChecksumBytes = 4;
+std::uint32_t crc32(const std::uint8_t* data, std::size_t size);
+/// Appends the checksum to a finished FlatBuffer (for buffers not made by an Encoder).
+void append_checksum(std::vector<std::uint8_t>& buffer);
+
 /// A model's identity on the wire: FNV-1a of its JSON document.
 std::uint64_t model_id(const Model& model);
 
@@ -96,6 +104,7 @@ class Encoder {
   flatbuffers::FlatBufferBuilder fbb_{4096};
   std::vector<flatbuffers::Offset<fb::CandidateSet>> set_offsets_;
   std::vector<flatbuffers::Offset<fb::Candidate>> candidate_offsets_;
+  std::vector<std::uint8_t> framed_;  ///< the FlatBuffer and its checksum
   std::uint64_t sender_;
   std::uint64_t sequence_ = 0;
 };
@@ -105,7 +114,8 @@ enum class Rejection { none, invalid, wrong_version, wrong_type, bad_content };
 const char* to_string(Rejection r);
 
 /// A verified envelope: `envelope` is non-null only when `rejection` is none. It points into the
-/// received bytes, which must outlive it.
+/// received bytes, which must outlive it, or, when they were not aligned, into a copy that lives
+/// until the next open() on the same thread.
 struct Received {
   const fb::Envelope* envelope = nullptr;
   Rejection rejection = Rejection::none;
@@ -114,7 +124,8 @@ struct Received {
   Origin origin() const { return {envelope->sender(), envelope->sequence()}; }
 };
 
-/// Runs the FlatBuffers verifier over the bytes, then checks the identifier and version.
+/// Checks the checksum, runs the FlatBuffers verifier over the bytes, then checks the identifier
+/// and version.
 /// `max_depth`/`max_tables` guard against hostile nesting.
 Received open(const void* data, std::size_t size);
 

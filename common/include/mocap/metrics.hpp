@@ -1,0 +1,83 @@
+#pragma once
+
+#include <array>
+#include <atomic>
+#include <chrono>
+#include <cstdint>
+#include <functional>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <utility>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+/// Operations: each service's counters in the Prometheus text format on a small HTTP endpoint
+/// (`metrics_bind`), and what `mocap status` needs to read them back.
+namespace mocap::net {
+
+/// A latency histogram with fixed buckets (microseconds), Prometheus style (cumulative on output).
+class Histogram {
+ public:
+  static constexpr std::array<double, 12> kBoundsUs = {
+      100, 250, 500, 1000, 2000, 5000, 10000, 20000, 50000, 100000, 250000, 1000000};
+  void observe(double us);
+  const std::array<std::uint64_t, kBoundsUs.size() + 1>& counts() const { return counts_; }
+  std::uint64_t count() const { return count_; }
+  double sum_us() const { return sum_us_; }
+
+ private:
+  std::array<std::uint64_t, kBoundsUs.size() + 1> counts_{};  ///< last: above every bound
+  std::uint64_t count_ = 0;
+  double sum_us_ = 0;
+};
+
+using NamedHistograms = std::vector<std::pair<std::string, const Histogram*>>;
+
+/// The Prometheus text of a service's summary: every unsigned number becomes a counter
+/// `mocap_<key>_total`, every other number or bool a gauge `mocap_<key>`, strings (and `stream`)
+/// labels; each histogram `mocap_<name>_seconds`.
+std::string prometheus_text(const nlohmann::json& summary, const NamedHistograms& histograms);
+
+/// Serves GET /metrics on `bind` ("host:port", port 0: one the kernel picks; empty: off) from a
+/// thread of its own, one short connection at a time. The service's loop calls update() as
+/// often as it likes; it builds a new snapshot at most every 250 ms, so what is served is at
+/// most that old plus the loop's own wait (`mocap_snapshot_age_seconds` says how old).
+class MetricsServer {
+ public:
+  MetricsServer(std::string service, const std::string& bind);
+  ~MetricsServer();
+  MetricsServer(const MetricsServer&) = delete;
+  MetricsServer& operator=(const MetricsServer&) = delete;
+
+  bool enabled() const { return listen_fd_ >= 0; }
+  /// "127.0.0.1:41234", or empty when off.
+  const std::string& endpoint() const { return endpoint_; }
+  void update(const std::function<nlohmann::json()>& summary,
+              const NamedHistograms& histograms = {});
+
+ private:
+  void serve();
+  std::string service_, endpoint_;
+  int listen_fd_ = -1;
+  int stop_[2] = {-1, -1};
+  std::thread thread_;
+  std::mutex mutex_;
+  std::string text_;  ///< the last snapshot, under mutex_
+  std::chrono::steady_clock::time_point rendered_{}, last_update_{};
+  std::int64_t rendered_ns_ = 0;  ///< CLOCK_REALTIME of the snapshot, under mutex_
+};
+
+/// GET http://`host_port``path`; the body of a 200 answer. Throws Error (names the endpoint).
+std::string http_get(const std::string& host_port, const std::string& path,
+                     std::chrono::milliseconds timeout);
+
+/// One sample of the Prometheus text: name, labels as written, value.
+struct Sample {
+  std::string name, labels;
+  double value = 0;
+};
+std::vector<Sample> parse_prometheus(const std::string& text);
+
+}  // namespace mocap::net

@@ -1,0 +1,15 @@
+#pragma once
+
+#include <iosfwd>
+
+#include "mocap/args.hpp"
+
+namespace mocap::tool {
+
+extern const char* const kStatusHelp;
+
+/// `mocap status [--config F] [HOST:PORT ...]`: every service's counters from its metrics
+/// endpoint. Exit 1 when one does not answer.
+int status_command(const Args& args, std::ostream& out);
+
+}  // namespace mocap::tool
