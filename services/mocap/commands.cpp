@@ -270,7 +270,7 @@ int run(int argc, const char* const* argv, std::ostream& out, std::ostream& err)
       {"run",
        kRunHelp,
        {"model", "replay", "rate", "frames", "duration", "searchers", "deadline-ms", "logs",
-        "latency-out", "fault-every", "fault-mode", "fault-ms"},
+        "latency-out", "latency-label", "fault-every", "fault-mode", "fault-ms"},
        {"loop", "json", "quiet"},
        run_command,
        true},
