@@ -15,6 +15,7 @@
 #include <thread>
 
 #include "mocap/args.hpp"
+#include "mocap/eval.hpp"
 #include "mocap/net.hpp"
 #include "mocap/process.hpp"
 
@@ -27,13 +28,6 @@ struct Stamp {
   std::uint64_t frame;
   std::int64_t sent_ns;
 };
-
-double percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  const auto k = static_cast<std::size_t>(std::ceil(q * double(v.size())) - 1);
-  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
-  return v[k];
-}
 
 int source(const Args& a) {
   zmq::context_t ctx(1);

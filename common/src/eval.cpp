@@ -79,10 +79,7 @@ EvalResult Scorer::finish() {
     double sum = 0;
     for (double v : micros_) sum += v;
     r.us_per_frame_mean = sum / double(micros_.size());
-    std::vector<double> sorted = micros_;
-    const auto k = static_cast<std::size_t>(std::ceil(0.99 * double(sorted.size()))) - 1;
-    std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(k), sorted.end());
-    r.us_per_frame_p99 = sorted[k];
+    r.us_per_frame_p99 = percentile(micros_, 0.99);
   }
   return r;
 }
@@ -123,6 +120,14 @@ EvalResult evaluate(const Model& model, const Trial& trial, const EvalOptions& o
     }
   }
   return scorer.finish();
+}
+
+double percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  const double rank = std::ceil(std::clamp(q, 0.0, 1.0) * double(v.size()));
+  const auto k = static_cast<std::size_t>(std::max(1.0, rank)) - 1;
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
+  return v[k];
 }
 
 nlohmann::json to_json(const EvalResult& r) {

@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include "mocap/error.hpp"
+#include "mocap/eval.hpp"
 #include "mocap/labeler.hpp"
 #include "mocap/perturb.hpp"
 #include "mocap/process.hpp"
@@ -39,13 +40,6 @@ searcher process serving all parts.
 )";
 
 namespace {
-
-double percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  const auto k = static_cast<std::size_t>(std::ceil(q * double(v.size())) - 1);
-  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
-  return v[k];
-}
 
 double mean(const std::vector<double>& v) {
   double s = 0;

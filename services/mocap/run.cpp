@@ -49,13 +49,6 @@ and ends with a summary; Ctrl-C stops everything.
 
 namespace {
 
-double percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  const auto k = static_cast<std::size_t>(std::ceil(q * double(v.size())) - 1);
-  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
-  return v[k];
-}
-
 /// Waits for the child's {"event":"ready"} line; throws naming the program when it does not come.
 nlohmann::json wait_ready(ChildProcess& child, const std::string& what) {
   for (;;) {

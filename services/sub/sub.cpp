@@ -8,6 +8,7 @@
 
 #include "mocap/client.hpp"
 #include "mocap/error.hpp"
+#include "mocap/eval.hpp"
 #include "mocap/jsonl.hpp"
 #include "mocap/metrics.hpp"
 #include "mocap/net.hpp"
@@ -31,13 +32,6 @@ found, and gaps in the selector's numbering.
   --count N           exit after N frames
   --quiet             no live status
 )";
-
-double percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  const auto k = static_cast<std::size_t>(q * double(v.size() - 1) + 0.5);
-  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
-  return v[k];
-}
 
 std::string extension(const std::string& path) {
   const auto dot = path.rfind('.');

@@ -33,7 +33,7 @@ struct TempDir {
     path = ::mkdtemp(tmpl);
   }
   ~TempDir() { fs::remove_all(path); }
-  std::string file(const char* name) const { return (path / name).string(); }
+  std::string file(const std::string& name) const { return (path / name).string(); }
 };
 
 /// The endpoints of one pipeline, on free loopback ports.

@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include "commands.hpp"
+#include "e2e.hpp"
 #include "mocap/client.hpp"
 #include "mocap/error.hpp"
 #include "mocap/net.hpp"
@@ -25,19 +26,9 @@ namespace fs = std::filesystem;
 using std::chrono::milliseconds;
 using std::chrono::seconds;
 
+using namespace e2e;
+
 namespace {
-
-std::string bin(const char* program) { return std::string(MOCAP_BIN_DIR) + "/" + program; }
-
-struct TempDir {
-  fs::path path;
-  TempDir() {
-    char tmpl[] = "/tmp/mocap-curve-XXXXXX";
-    path = ::mkdtemp(tmpl);
-  }
-  ~TempDir() { fs::remove_all(path); }
-  std::string file(const std::string& name) const { return (path / name).string(); }
-};
 
 int keygen(const std::string& base) {
   const char* argv[] = {"mocap", "keygen", "--out", base.c_str()};
@@ -82,25 +73,6 @@ std::vector<std::string> args(const char* program, const net::LoopbackEndpoints&
   a.insert(a.end(), flags.begin(), flags.end());
   a.insert(a.end(), b.begin(), b.end());
   return a;
-}
-
-nlohmann::json event(ChildProcess& p, const std::string& name, milliseconds timeout) {
-  const auto end = std::chrono::steady_clock::now() + timeout;
-  while (std::chrono::steady_clock::now() < end) {
-    auto line = p.read_line(milliseconds(200));
-    if (!line) continue;
-    auto j = nlohmann::json::parse(*line, nullptr, false);
-    if (j.is_object() && j.value("event", "") == name) return j;
-  }
-  return nullptr;
-}
-
-nlohmann::json last_event(const ChildProcess& p, const std::string& name) {
-  for (auto it = p.lines().rbegin(); it != p.lines().rend(); ++it) {
-    auto j = nlohmann::json::parse(*it, nullptr, false);
-    if (j.is_object() && j.value("event", "") == name) return j;
-  }
-  return nullptr;
 }
 
 std::string slurp(const std::string& path) {

@@ -13,6 +13,7 @@
 #include <thread>
 
 #include "commands.hpp"
+#include "e2e.hpp"
 #include "mocap/calibrate.hpp"
 #include "mocap/net.hpp"
 #include "mocap/process.hpp"
@@ -27,10 +28,9 @@ namespace fs = std::filesystem;
 using std::chrono::milliseconds;
 using std::chrono::seconds;
 
-namespace {
+using namespace e2e;
 
-std::string bin(const char* program) { return std::string(MOCAP_BIN_DIR) + "/" + program; }
-std::string data(const char* f) { return std::string(MOCAP_DATA_DIR) + "/" + f; }
+namespace {
 
 constexpr const char* kIp = "/usr/sbin/ip";
 constexpr const char* kPrefix = "mocap-nt-";  // every namespace this test creates
@@ -117,16 +117,6 @@ class Lab {
   }
 };
 
-struct TempDir {
-  fs::path path;
-  TempDir() {
-    char tmpl[] = "/tmp/mocap-netns-XXXXXX";
-    path = ::mkdtemp(tmpl);
-  }
-  ~TempDir() { fs::remove_all(path); }
-  std::string file(const char* name) const { return (path / name).string(); }
-};
-
 /// Every service gets every endpoint; each binds or connects where its role says.
 std::vector<std::string> endpoint_flags() {
   net::LoopbackEndpoints ep;
@@ -144,43 +134,6 @@ std::unique_ptr<ChildProcess> start(const char* host, const char* program, const
   argv.insert(argv.end(), flags.begin(), flags.end());
   argv.insert(argv.end(), extra.begin(), extra.end());
   return std::make_unique<ChildProcess>(Lab::on(host, argv));
-}
-
-nlohmann::json event(ChildProcess& p, const std::string& name, milliseconds timeout) {
-  const auto end = std::chrono::steady_clock::now() + timeout;
-  while (std::chrono::steady_clock::now() < end) {
-    auto line = p.read_line(milliseconds(200));
-    if (!line) continue;
-    auto j = nlohmann::json::parse(*line, nullptr, false);
-    if (j.is_object() && j.value("event", "") == name) return j;
-  }
-  return nullptr;
-}
-
-nlohmann::json last_event(const ChildProcess& p, const std::string& name) {
-  for (auto it = p.lines().rbegin(); it != p.lines().rend(); ++it) {
-    auto j = nlohmann::json::parse(*it, nullptr, false);
-    if (j.is_object() && j.value("event", "") == name) return j;
-  }
-  return nullptr;
-}
-
-std::string hamner_model(const TempDir& dir) {
-  std::vector<CalibrationInput> inputs;
-  inputs.push_back({"static", read_trial(data("hamner_static.trc"))});
-  inputs.push_back({"running", slice(read_trial(data("hamner_running.trc")), {0, 119})});
-  const Model model =
-      calibrate(load_parts(std::string(MOCAP_MODELS_DIR) + "/hamner41.parts.json"), inputs);
-  const std::string path = dir.file("hamner.model.json");
-  save_model(path, model);
-  return path;
-}
-
-std::vector<nlohmann::json> read_jsonl(const std::string& path) {
-  std::ifstream in(path);
-  std::vector<nlohmann::json> out;
-  for (std::string line; std::getline(in, line);) out.push_back(nlohmann::json::parse(line));
-  return out;
 }
 
 /// The parts each searcher host serves: the first half on B, the rest on C.

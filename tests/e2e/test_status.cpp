@@ -7,6 +7,7 @@
 #include <sstream>
 
 #include "commands.hpp"
+#include "e2e.hpp"
 #include "mocap/client.hpp"
 #include "mocap/metrics.hpp"
 #include "mocap/net.hpp"
@@ -19,9 +20,9 @@ using namespace mocap;
 using std::chrono::milliseconds;
 using std::chrono::seconds;
 
-namespace {
+using namespace e2e;
 
-std::string bin(const char* program) { return std::string(MOCAP_BIN_DIR) + "/" + program; }
+namespace {
 
 std::vector<std::string> args(const char* program, const net::LoopbackEndpoints& ep,
                               std::vector<std::string> extra) {
@@ -30,17 +31,6 @@ std::vector<std::string> args(const char* program, const net::LoopbackEndpoints&
   a.insert(a.end(), flags.begin(), flags.end());
   a.insert(a.end(), extra.begin(), extra.end());
   return a;
-}
-
-nlohmann::json event(ChildProcess& p, const std::string& name, milliseconds timeout) {
-  const auto end = std::chrono::steady_clock::now() + timeout;
-  while (std::chrono::steady_clock::now() < end) {
-    auto line = p.read_line(milliseconds(200));
-    if (!line) continue;
-    auto j = nlohmann::json::parse(*line, nullptr, false);
-    if (j.is_object() && j.value("event", "") == name) return j;
-  }
-  return nullptr;
 }
 
 nlohmann::json status(const std::vector<std::string>& endpoints, int& rc) {

@@ -74,6 +74,10 @@ struct EvalOptions {
 EvalResult evaluate(const Model& model, const Trial& trial, const EvalOptions& options);
 
 nlohmann::json to_json(const EvalResult& result);
+
+/// The q-quantile (0..1) of the values, nearest rank (p99 of 100 values is the 99th); 0 when
+/// there are none.
+double percentile(std::vector<double> values, double q);
 /// The readable table `mocap eval` prints without --json.
 std::string format_table(const EvalResult& result);
 
