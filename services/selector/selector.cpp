@@ -34,7 +34,7 @@ struct Counters {
   std::uint64_t clouds = 0, batches = 0, published = 0, complete = 0, partial = 0;
   std::uint64_t late_sets = 0, late_clouds = 0, invalid = 0, wrong_model = 0, orphans = 0;
   std::uint64_t overflow = 0, cloud_gaps = 0, batch_gaps = 0, stream_changes = 0;
-  std::uint64_t send_failed = 0, shape_updates = 0;
+  std::uint64_t send_failed = 0, shape_updates = 0, skipped_stale = 0;
 };
 
 /// One frame waiting for its candidate sets.
@@ -78,6 +78,7 @@ class Selector {
         invalid_log_(kName, "invalid_message"),
         late_log_(kName, "late_set"),
         model_log_(kName, "wrong_model") {
+    delay_ = net::DelayTracker(static_cast<std::int64_t>(config.deadline_ms * 1e6));
     set_ptrs_.resize(model_.parts.size());
   }
 
@@ -123,7 +124,8 @@ class Selector {
   Counters counters_;
   net::Histogram latency_;  ///< capture stamp to publish
   net::SequenceTracker cloud_seq_, batch_seq_;
-  net::BurstLog invalid_log_, late_log_, model_log_;
+  net::BurstLog invalid_log_, late_log_, model_log_, stale_log_{kName, "skipped_stale"};
+  net::DelayTracker delay_{0};
   Clock::time_point last_model_sent_{};
   static constexpr std::size_t kMaxUnknownStream = 256;
   std::deque<zmq::message_t> unknown_stream_;  ///< batches of a stream not yet seen
@@ -185,6 +187,13 @@ void Selector::on_cloud(zmq::message_t& msg) {
   }
   if (is_late(in.frame())) {
     ++counters_.late_clouds;
+    return;
+  }
+  // Overload policy: a cloud that arrives later than the deadline (its delay beyond the quickest
+  // seen lately) can no longer be published on time: it is skipped and counted, not queued.
+  if (delay_.stale(net::now_ns() - in.capture_ns())) {
+    ++counters_.skipped_stale;
+    stale_log_.hit("overloaded: skipped a cloud older than the deadline");
     return;
   }
   Pending& p = *find_or_add(in.frame());
@@ -368,7 +377,8 @@ nlohmann::json Selector::summary() const {
           {"batch_gaps", c.batch_gaps},
           {"stream_changes", c.stream_changes},
           {"send_failed", c.send_failed},
-          {"shape_updates", c.shape_updates}};
+          {"shape_updates", c.shape_updates},
+          {"skipped_stale", c.skipped_stale}};
 }
 
 int Selector::run() {
