@@ -12,7 +12,7 @@ out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 echo
 echo "== pipeline, built-in subject: 48 markers on 11 parts, walking, 10 % occluded, 3 ghosts, 240 Hz, 20 s"
-$mocap run --duration 20 --occlude 0.1 --ghosts 3 --noise-mm 1 --seed 7
+$mocap run --duration 20 --loop --occlude 0.1 --ghosts 3 --noise-mm 1 --seed 7
 echo
 echo "== Hamner running trial (OpenSim), calibrated on the static trial + the first 2 s"
 $mocap calibrate --trial data/hamner_static.trc --trial data/hamner_running.trc@0:119 \

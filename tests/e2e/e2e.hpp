@@ -9,9 +9,11 @@
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
+#include <sstream>
 #include <string>
 #include <vector>
 
+#include "commands.hpp"
 #include "mocap/calibrate.hpp"
 #include "mocap/net.hpp"
 #include "mocap/process.hpp"
@@ -110,6 +112,16 @@ inline void check_same_labels(const nlohmann::json& got, const nlohmann::json& w
   for (std::size_t p = 0; p < want["parts"].size(); ++p) {
     CHECK(got["parts"][p]["found"] == want["parts"][p]["found"]);
   }
+}
+
+/// What `mocap label` writes for `input` with the model (JSON Lines, default seed): the
+/// reference the pipeline's recordings are compared with.
+inline void label_offline(const std::string& model, const std::string& input,
+                          const std::string& out_jsonl) {
+  const char* argv[] = {"mocap",   "label",       "--model", model.c_str(),
+                        "--input", input.c_str(), "-o",      out_jsonl.c_str()};
+  std::ostringstream out, err;
+  REQUIRE(tool::run(8, argv, out, err) == 0);
 }
 
 }  // namespace e2e

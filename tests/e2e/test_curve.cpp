@@ -21,11 +21,6 @@
 // CurveZMQ between real processes on loopback: keys from `mocap keygen`, every socket CURVE,
 // the servers' ZAP handlers admitting only the keys in the allowed directory.
 
-using namespace mocap;
-namespace fs = std::filesystem;
-using std::chrono::milliseconds;
-using std::chrono::seconds;
-
 using namespace e2e;
 
 namespace {

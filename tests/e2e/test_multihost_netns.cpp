@@ -23,11 +23,6 @@
 // D: selector and subscriber. Then C's cable is pulled for 2 s. Needs root (CI runs as root);
 // skipped otherwise.
 
-using namespace mocap;
-namespace fs = std::filesystem;
-using std::chrono::milliseconds;
-using std::chrono::seconds;
-
 using namespace e2e;
 
 namespace {
@@ -165,13 +160,7 @@ TEST_CASE("four hosts: labeled as on one machine, and a 2 s cable cut on a searc
 
   SUBCASE("every frame arrives labeled as mocap label labels it") {
     const std::string expected = dir.file("expected.jsonl");
-    {
-      const std::string input = data("hamner_running.trc");
-      const char* argv[] = {"mocap",   "label",       "--model", model_path.c_str(),
-                            "--input", input.c_str(), "-o",      expected.c_str()};
-      std::ostringstream out, err;
-      REQUIRE(tool::run(8, argv, out, err) == 0);
-    }
+    label_offline(model_path, data("hamner_running.trc"), expected);
     // A deadline long enough that no part is ever late on a loaded CI machine.
     auto selector = start("d", "mocap-selector", model_path, {"--deadline-ms", "5000"});
     REQUIRE(!event(*selector, "ready", seconds(10)).is_null());

@@ -19,11 +19,6 @@
 // The distributed pipeline as users run it: every service a real process, TCP on loopback, ports
 // chosen free, readiness from the services' own "ready" lines (never a sleep).
 
-using namespace mocap;
-namespace fs = std::filesystem;
-using std::chrono::milliseconds;
-using std::chrono::seconds;
-
 using namespace e2e;
 
 TEST_CASE("hamner replayed through eleven-plus searcher processes is labeled as mocap label does") {
@@ -34,13 +29,7 @@ TEST_CASE("hamner replayed through eleven-plus searcher processes is labeled as 
 
   // What the offline tool gives on the same shuffled input (same seed).
   const std::string expected = dir.file("expected.jsonl");
-  {
-    const std::string input = data("hamner_running.trc");
-    const char* argv[] = {"mocap",   "label",       "--model", model_path.c_str(),
-                          "--input", input.c_str(), "-o",      expected.c_str()};
-    std::ostringstream out, err;
-    REQUIRE(tool::run(8, argv, out, err) == 0);
-  }
+  label_offline(model_path, data("hamner_running.trc"), expected);
 
   const Endpoints ep;
   // A deadline long enough that no part is ever late on a loaded CI machine.
