@@ -482,13 +482,16 @@ std::vector<std::string> read_labels(const FileBytes& bytes, const ParameterSect
 Vec3 read_point(const FileBytes& bytes, const Layout& layout, std::size_t offset) {
   if (layout.float_storage()) {
     if (bytes.f32(offset + 12) < 0) return nan_vec();
-    const Vec3 p{bytes.f32(offset), bytes.f32(offset + 4), bytes.f32(offset + 8)};
-    return p * layout.to_millimetres;
+    const Vec3 p = Vec3{bytes.f32(offset), bytes.f32(offset + 4), bytes.f32(offset + 8)} *
+                   layout.to_millimetres;
+    // A sample marked valid whose value is not a number (or overflows) is no measurement.
+    return std::isfinite(p.x) && std::isfinite(p.y) && std::isfinite(p.z) ? p : nan_vec();
   }
   if (bytes.i16(offset + 6) < 0) return nan_vec();
   const Vec3 p{static_cast<double>(bytes.i16(offset)), static_cast<double>(bytes.i16(offset + 2)),
                static_cast<double>(bytes.i16(offset + 4))};
-  return p * (std::abs(layout.scale) * layout.to_millimetres);
+  const Vec3 mm = p * (std::abs(layout.scale) * layout.to_millimetres);
+  return std::isfinite(mm.x) && std::isfinite(mm.y) && std::isfinite(mm.z) ? mm : nan_vec();
 }
 
 void read_points(const FileBytes& bytes, const Layout& layout, Trial& trial) {
@@ -773,7 +776,7 @@ void write_header(ByteWriter& out, const Trial& trial, const WriteLayout& layout
 
 std::int16_t to_integer_step(double coordinate, float scale, const std::string& name) {
   const double steps = std::round(coordinate / static_cast<double>(scale));
-  if (std::abs(steps) > 32767) {
+  if (!(std::abs(steps) <= 32767)) {  // NaN and infinity fail here too
     throw FileError(name, "coordinate " + std::to_string(coordinate) +
                               " mm does not fit integer storage with scale " +
                               std::to_string(scale));
@@ -785,7 +788,12 @@ void write_point(ByteWriter& out, const Vec3& p, bool seen, const WriteLayout& l
                  const std::string& name) {
   if (layout.scale < 0) {
     const Vec3 stored = seen ? p : Vec3{};
-    for (const double c : {stored.x, stored.y, stored.z}) out.f32(static_cast<float>(c));
+    for (const double c : {stored.x, stored.y, stored.z}) {
+      if (!(std::abs(c) <= std::numeric_limits<float>::max())) {
+        throw FileError(name, "coordinate " + std::to_string(c) + " mm does not fit a float");
+      }
+      out.f32(static_cast<float>(c));
+    }
     out.f32(seen ? 0.0f : -1.0f);
     return;
   }

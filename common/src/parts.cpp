@@ -122,6 +122,9 @@ nlohmann::json parse_json(std::string_view text, const std::string& source) {
     return nlohmann::json::parse(text.begin(), text.end(), limit_depth);
   } catch (const nlohmann::json::parse_error& e) {
     throw FileError(source, e.byte > 0 ? e.byte - 1 : 0, std::string("invalid JSON: ") + e.what());
+  } catch (const nlohmann::json::exception& e) {
+    // Such as a number too large for a double (out_of_range 406).
+    throw FileError(source, std::string("invalid JSON: ") + e.what());
   }
 }
 

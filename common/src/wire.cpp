@@ -3,6 +3,7 @@
 #include <array>
 #include <cmath>
 #include <cstddef>
+#include <cstdint>
 #include <cstring>
 #include <nlohmann/json.hpp>
 
@@ -29,6 +30,24 @@ void assign(std::vector<T>& out, const flatbuffers::Vector<T>* in) {
   } else {
     out.clear();
   }
+}
+
+/// True when a vector's elements do not start at their type's alignment. The FlatBuffers
+/// verifier checks only the alignment of a vector's length word, so a hand-made message can put
+/// a vector of 8-byte elements at a 4-byte boundary; builders never do, and it is rejected.
+template <typename T>
+bool misaligned(const flatbuffers::Vector<T>* v, std::size_t alignment) {
+  return v && v->size() > 0 && reinterpret_cast<std::uintptr_t>(v->Data()) % alignment != 0;
+}
+
+/// FlatBufferBuilder::CreateUninitializedVectorOfStructs, aligned to the struct: FlatBuffers
+/// 2.0 aligns that vector to the struct's size, which for the 24-byte Vec3 leaves its doubles
+/// at 4-byte boundaries. Aligning first makes that padding a multiple of the alignment.
+template <typename T>
+flatbuffers::Offset<flatbuffers::Vector<const T*>> uninitialized_structs(
+    flatbuffers::FlatBufferBuilder& fbb, std::size_t len, T** buf) {
+  fbb.ForceVectorAlignment(len, sizeof(T), alignof(T));
+  return fbb.CreateUninitializedVectorOfStructs(len, buf);
 }
 
 flatbuffers::uoffset_t at(std::size_t i) { return static_cast<flatbuffers::uoffset_t>(i); }
@@ -88,7 +107,7 @@ Encoder::Bytes Encoder::finish(fb::Body type, flatbuffers::Offset<void> body) {
 Encoder::Bytes Encoder::cloud(const CloudMessage& c) {
   fbb_.Clear();
   fb::Vec3* pts = nullptr;
-  const auto points = fbb_.CreateUninitializedVectorOfStructs(c.points.size(), &pts);
+  const auto points = uninitialized_structs(fbb_, c.points.size(), &pts);
   for (std::size_t i = 0; i < c.points.size(); ++i) pts[i] = to_fb(c.points[i]);
   flatbuffers::Offset<flatbuffers::Vector<float>> residuals;
   if (!c.residuals.empty()) residuals = fbb_.CreateVector(c.residuals);
@@ -119,7 +138,7 @@ Encoder::Bytes Encoder::candidates(const BatchHeader& h, const CandidateSet* con
       const auto points = fbb_.CreateVector(c.points);
       const std::size_t estimated = c.positions.size() - static_cast<std::size_t>(c.observed);
       fb::Vec3* pos = nullptr;
-      const auto positions = fbb_.CreateUninitializedVectorOfStructs(estimated, &pos);
+      const auto positions = uninitialized_structs(fbb_, estimated, &pos);
       for (std::size_t k = 0, e = 0; k < c.positions.size() && e < estimated; ++k) {
         if (c.points[k] < 0) pos[e++] = to_fb(c.positions[k]);
       }
@@ -154,7 +173,7 @@ Encoder::Bytes Encoder::frame(const FrameHeader& h, const Labeling& labeling,
                               const std::vector<bool>& answered, const std::vector<int>& truth) {
   fbb_.Clear();
   fb::MarkerState* ms = nullptr;
-  const auto markers = fbb_.CreateUninitializedVectorOfStructs(labeling.markers.size(), &ms);
+  const auto markers = uninitialized_structs(fbb_, labeling.markers.size(), &ms);
   for (std::size_t m = 0; m < labeling.markers.size(); ++m) {
     const MarkerLabel& l = labeling.markers[m];
     ms[m] = fb::MarkerState(to_fb(l.position), l.point, static_cast<fb::MarkerStatus>(l.status));
@@ -162,7 +181,7 @@ Encoder::Bytes Encoder::frame(const FrameHeader& h, const Labeling& labeling,
   const auto unlabeled = fbb_.CreateVector(labeling.unlabeled);
   fb::PartState* ps = nullptr;
   int missing = 0;
-  const auto parts = fbb_.CreateUninitializedVectorOfStructs(labeling.parts.size(), &ps);
+  const auto parts = uninitialized_structs(fbb_, labeling.parts.size(), &ps);
   for (std::size_t p = 0; p < labeling.parts.size(); ++p) {
     const PartPlacement& pp = labeling.parts[p];
     const bool ok = p < answered.size() && answered[p];
@@ -215,7 +234,7 @@ Encoder::Bytes Encoder::shapes(std::uint64_t model_id, std::uint64_t stream,
   std::vector<flatbuffers::Offset<fb::PartShape>> parts;
   for (const auto& ps : snapshot.parts) {
     fb::Vec3* pts = nullptr;
-    const auto shape = fbb_.CreateUninitializedVectorOfStructs(ps.shape.size(), &pts);
+    const auto shape = uninitialized_structs(fbb_, ps.shape.size(), &pts);
     for (std::size_t i = 0; i < ps.shape.size(); ++i) pts[i] = to_fb(ps.shape[i]);
     const auto radius = fbb_.CreateVector(ps.radius);
     const auto dist = fbb_.CreateVector(ps.distance);
@@ -315,6 +334,7 @@ Received open(const void* data, std::size_t framed_size) {
 Rejection read_cloud(const fb::MarkerCloud& in, CloudMessage& out, std::size_t max_points,
                      std::string& detail) {
   const std::size_t n = length(in.points());
+  if (misaligned(in.points(), alignof(fb::Vec3))) return bad(detail, "misaligned points");
   if (n > max_points) {
     return bad(detail, "cloud of " + std::to_string(n) + " points, over the limit of " +
                            std::to_string(max_points));
@@ -362,6 +382,9 @@ Rejection read_candidates(const fb::CandidateBatch& in, const Model& model,
         }
         unseen += p < 0;
       }
+      if (misaligned(c->positions(), alignof(fb::Vec3))) {
+        return bad(detail, "candidate of part " + part.name + " has misaligned positions");
+      }
       if (length(c->positions()) != unseen || part.size() - unseen != std::size_t(c->observed())) {
         return bad(detail, "candidate of part " + part.name +
                                " does not have one estimated position per marker not seen");
@@ -406,6 +429,10 @@ Rejection read_frame(const fb::LabeledFrame& in, const ModelInfo& model, FrameMe
   if (in.model_id() != model.model_id) return bad(detail, "frame of another model");
   if (length(in.markers()) != model.markers.size() || length(in.parts()) != model.parts.size()) {
     return bad(detail, "frame does not match the model's markers and parts");
+  }
+  if (misaligned(in.markers(), alignof(fb::MarkerState)) ||
+      misaligned(in.parts(), alignof(fb::PartState))) {
+    return bad(detail, "frame has misaligned marker or part states");
   }
   const std::size_t points = in.point_count();
   auto& h = out.header;
@@ -476,6 +503,11 @@ Rejection read_shapes(const fb::ShapeUpdate& in, const Model& model, ShapeSnapsh
     if (length(ps->shape()) != n || length(ps->radius()) != n || length(ps->distance()) != n * n ||
         length(ps->tolerance()) != n * n || (ne != 0 && ne != n * (n - 1) / 2)) {
       return bad(detail, "shape update of part " + part.name + " has the wrong sizes");
+    }
+    if (misaligned(ps->shape(), alignof(fb::Vec3)) || misaligned(ps->radius(), alignof(double)) ||
+        misaligned(ps->distance(), alignof(double)) ||
+        misaligned(ps->tolerance(), alignof(double))) {
+      return bad(detail, "shape update of part " + part.name + " has misaligned vectors");
     }
     if (!all_finite(ps->radius()) || !all_finite(ps->distance()) || !all_finite(ps->tolerance()) ||
         !all_finite(ps->exemplar())) {

@@ -433,6 +433,28 @@ TEST_CASE("bad processor type, counts and dimensions are rejected clearly") {
   }
 }
 
+TEST_CASE("float samples that are not numbers read as missing, and the trial writes back") {
+  Trial trial;
+  trial.labels = {"A", "B", "C"};
+  trial.samples = {{100, -50, 25}, {1, 2, 3}, {4, 5, 6}};
+  c3d::WriteOptions options;
+  options.storage = c3d::Storage::floating;
+  Bytes bytes = c3d::write_buffer(trial, options);
+  const std::size_t data = data_offset(bytes);
+  // Point B's y becomes NaN and point C's z infinity, with their residual words left valid.
+  const std::uint8_t nan[4] = {0x00, 0x00, 0xc0, 0x7f}, inf[4] = {0x00, 0x00, 0x80, 0x7f};
+  std::copy(nan, nan + 4, bytes.begin() + static_cast<std::ptrdiff_t>(data + 16 + 4));
+  std::copy(inf, inf + 4, bytes.begin() + static_cast<std::ptrdiff_t>(data + 32 + 8));
+  const Trial back = c3d::read_buffer(bytes, "nan.c3d");
+  CHECK(back.at(0, 0) == Vec3{100, -50, 25});
+  CHECK_FALSE(back.seen(0, 1));
+  CHECK_FALSE(back.seen(0, 2));
+  CHECK(mocap::is_finite(c3d::read_buffer(c3d::write_buffer(back), "again.c3d").at(0, 0)));
+  // A coordinate no float can hold is refused by the writer, not cast.
+  trial.samples[1].x = 1e300;
+  CHECK_THROWS_AS(c3d::write_buffer(trial, options), mocap::FileError);
+}
+
 TEST_CASE("writer rejects what a C3D file cannot hold") {
   Trial trial = synthetic_trial(2, 3, 8);
   SUBCASE("negative first frame") {
