@@ -32,6 +32,9 @@ target_compile_features(mocap_common PUBLIC cxx_std_17)
 target_link_libraries(mocap_common PUBLIC nlohmann_json::nlohmann_json mocap_schema
                                    PRIVATE $<BUILD_INTERFACE:mocap_warnings>)
 set_target_properties(mocap_common PROPERTIES POSITION_INDEPENDENT_CODE ON EXPORT_NAME common)
+# The engine never reads errno after a math call; without it sqrt is one instruction, and the
+# distance table's rows vectorise.
+target_compile_options(mocap_common PRIVATE -fno-math-errno)
 
 # Messaging and process helpers of the services (ZeroMQ lives here, never in mocap_common).
 add_library(mocap_net src/net.cpp src/process.cpp src/service.cpp src/security.cpp

@@ -11,26 +11,56 @@ void DistanceTable::build(const Vec3* points, std::size_t count, double max_leng
   if (count > kMaxPoints) throw Error("a frame may hold at most 65535 points");
   count_ = count;
   max_length_ = std::max(0.0, max_length_mm);
-  buckets_ = static_cast<std::size_t>(max_length_ / kBucketMm) + 1;
+  // Bucketed in float, as the matrix holds lengths (kBucketMm is a power of two, so this is
+  // exact and agrees with bucket_of()).
+  buckets_ = static_cast<std::size_t>(static_cast<float>(max_length_) *
+                                      static_cast<float>(1 / kBucketMm)) +
+             1;
   matrix_.resize(count * count);
-  scratch_.clear();
+  // Coordinates by axis, so that a row's distances are one loop the compiler vectorises.
+  xs_.resize(count);
+  ys_.resize(count);
+  zs_.resize(count);
   for (std::size_t i = 0; i < count; ++i) {
-    matrix_[i * count + i] = 0;
+    xs_[i] = points[i].x;
+    ys_[i] = points[i].y;
+    zs_[i] = points[i].z;
+  }
+  for (std::size_t i = 0; i < count; ++i) {
+    float* row = &matrix_[i * count];
+    const double x = xs_[i], y = ys_[i], z = zs_[i];
     for (std::size_t j = i + 1; j < count; ++j) {
-      const auto d = static_cast<float>(distance(points[i], points[j]));
-      matrix_[i * count + j] = matrix_[j * count + i] = d;
-      // NaN compares false and stays out of the index.
-      if (d <= max_length_) {
-        scratch_.push_back({d, static_cast<std::uint16_t>(i), static_cast<std::uint16_t>(j)});
+      const double dx = xs_[j] - x, dy = ys_[j] - y, dz = zs_[j] - z;
+      row[j] = static_cast<float>(std::sqrt(dx * dx + dy * dy + dz * dz));
+    }
+    row[i] = 0;
+    for (std::size_t j = 0; j < i; ++j) row[j] = matrix_[j * count + i];
+  }
+  // The range index: the pairs up to max_length by bucket (a counting sort over the matrix's
+  // upper triangle; NaN compares false and stays out). Lengths are at most max_length, so their
+  // bucket is below buckets_.
+  const auto max_length = static_cast<float>(max_length_);
+  const auto per_mm = static_cast<float>(1 / kBucketMm);
+  starts_.assign(buckets_ + 1, 0);
+  scratch_.resize(count * (count - (count > 0 ? 1 : 0)) / 2);
+  std::size_t indexed = 0;
+  for (std::size_t i = 0; i < count; ++i) {
+    const float* row = &matrix_[i * count];
+    for (std::size_t j = i + 1; j < count; ++j) {
+      if (row[j] <= max_length) {
+        scratch_[indexed++] = {row[j], static_cast<std::uint16_t>(i),
+                               static_cast<std::uint16_t>(j)};
+        ++starts_[static_cast<std::uint32_t>(row[j] * per_mm) + 1];
       }
     }
   }
-  starts_.assign(buckets_ + 1, 0);
-  for (const auto& p : scratch_) ++starts_[bucket_of(p.length) + 1];
   for (std::size_t b = 0; b < buckets_; ++b) starts_[b + 1] += starts_[b];
-  pairs_.resize(scratch_.size());
+  pairs_.resize(indexed);
   // Placing through a running cursor per bucket; starts_ is restored afterwards.
-  for (const auto& p : scratch_) pairs_[starts_[bucket_of(p.length)]++] = p;
+  for (std::size_t k = 0; k < indexed; ++k) {
+    const Pair& p = scratch_[k];
+    pairs_[starts_[static_cast<std::uint32_t>(p.length * per_mm)]++] = p;
+  }
   for (std::size_t b = buckets_; b > 0; --b) starts_[b] = starts_[b - 1];
   starts_[0] = 0;
 

@@ -108,6 +108,96 @@ std::array<double, 4> dominant_eigenvector(std::array<double, 16> a) {
   return {at(v, 0, best), at(v, 1, best), at(v, 2, best), at(v, 3, best)};
 }
 
+/// The same eigenvector in a few hundred operations: the largest root of the characteristic
+/// polynomial by Newton's method from an upper bound of it (Horn's matrix is traceless, so the
+/// polynomial is l^4 + c2 l^2 + c1 l + c0, convex right of its largest root, and Newton from
+/// above converges to it monotonically), then the largest column of the adjugate of N - l I,
+/// which spans its null space when that root is simple. False when the result does not pass the
+/// eigenvector check (a repeated root: collinear or too few points); the caller then uses
+/// dominant_eigenvector().
+bool dominant_eigenvector_fast(const std::array<double, 16>& a, double bound,
+                               std::array<double, 4>& out) {
+  if (!(bound > 0) || !std::isfinite(bound)) return false;
+  // Traces of N^2 and N^3, and det N, for the coefficients.
+  double sq[16];
+  double tr2 = 0, tr3 = 0;
+  for (int i = 0; i < 4; ++i) {
+    for (int j = 0; j < 4; ++j) {
+      double v = 0;
+      for (int k = 0; k < 4; ++k) v += a[i * 4 + k] * a[k * 4 + j];
+      sq[i * 4 + j] = v;
+      tr2 += a[i * 4 + j] * a[i * 4 + j];
+    }
+  }
+  for (int i = 0; i < 4; ++i) {
+    for (int j = 0; j < 4; ++j) tr3 += sq[i * 4 + j] * a[j * 4 + i];
+  }
+  // Adjugate of a 4x4 matrix from the 2x2 minors of its top and bottom row pairs (Laplace
+  // expansion by complementary minors); returns the determinant.
+  auto adjugate = [](const double* m, double* adj) {
+    const double s0 = m[0] * m[5] - m[4] * m[1], s1 = m[0] * m[6] - m[4] * m[2];
+    const double s2 = m[0] * m[7] - m[4] * m[3], s3 = m[1] * m[6] - m[5] * m[2];
+    const double s4 = m[1] * m[7] - m[5] * m[3], s5 = m[2] * m[7] - m[6] * m[3];
+    const double c5 = m[10] * m[15] - m[14] * m[11], c4 = m[9] * m[15] - m[13] * m[11];
+    const double c3 = m[9] * m[14] - m[13] * m[10], c2 = m[8] * m[15] - m[12] * m[11];
+    const double c1 = m[8] * m[14] - m[12] * m[10], c0 = m[8] * m[13] - m[12] * m[9];
+    adj[0] = m[5] * c5 - m[6] * c4 + m[7] * c3;
+    adj[1] = -m[1] * c5 + m[2] * c4 - m[3] * c3;
+    adj[2] = m[13] * s5 - m[14] * s4 + m[15] * s3;
+    adj[3] = -m[9] * s5 + m[10] * s4 - m[11] * s3;
+    adj[4] = -m[4] * c5 + m[6] * c2 - m[7] * c1;
+    adj[5] = m[0] * c5 - m[2] * c2 + m[3] * c1;
+    adj[6] = -m[12] * s5 + m[14] * s2 - m[15] * s1;
+    adj[7] = m[8] * s5 - m[10] * s2 + m[11] * s1;
+    adj[8] = m[4] * c4 - m[5] * c2 + m[7] * c0;
+    adj[9] = -m[0] * c4 + m[1] * c2 - m[3] * c0;
+    adj[10] = m[12] * s4 - m[13] * s2 + m[15] * s0;
+    adj[11] = -m[8] * s4 + m[9] * s2 - m[11] * s0;
+    adj[12] = -m[4] * c3 + m[5] * c1 - m[6] * c0;
+    adj[13] = m[0] * c3 - m[1] * c1 + m[2] * c0;
+    adj[14] = -m[12] * s3 + m[13] * s1 - m[14] * s0;
+    adj[15] = m[8] * s3 - m[9] * s1 + m[10] * s0;
+    return s0 * c5 - s1 * c4 + s2 * c3 + s3 * c2 - s4 * c1 + s5 * c0;
+  };
+  double adj[16];
+  const double c2 = -tr2 / 2, c1 = -tr3 / 3, c0 = adjugate(a.data(), adj);
+  double l = bound;
+  for (int it = 0; it < 50; ++it) {
+    const double l2 = l * l;
+    const double p = (l2 + c2) * l2 + c1 * l + c0, dp = (4 * l2 + 2 * c2) * l + c1;
+    if (!(dp > 0)) break;
+    const double step = p / dp;
+    l -= step;
+    if (std::abs(step) <= 1e-12 * bound) break;
+  }
+  double m[16];
+  for (int i = 0; i < 16; ++i) m[i] = a[static_cast<std::size_t>(i)];
+  for (int i = 0; i < 4; ++i) m[i * 5] -= l;
+  adjugate(m, adj);
+  int best = 0;
+  double best_n2 = -1;
+  for (int r = 0; r < 4; ++r) {
+    const double n2 = adj[r * 4] * adj[r * 4] + adj[r * 4 + 1] * adj[r * 4 + 1] +
+                      adj[r * 4 + 2] * adj[r * 4 + 2] + adj[r * 4 + 3] * adj[r * 4 + 3];
+    if (n2 > best_n2) {
+      best_n2 = n2;
+      best = r;
+    }
+  }
+  if (!(best_n2 > 0) || !std::isfinite(best_n2)) return false;
+  const double inv = 1 / std::sqrt(best_n2);
+  for (int k = 0; k < 4; ++k) out[static_cast<std::size_t>(k)] = adj[best * 4 + k] * inv;
+  // The check: N v = l v to within rounding of the matrix's scale.
+  double residual = 0;
+  for (int i = 0; i < 4; ++i) {
+    double v = -l * out[static_cast<std::size_t>(i)];
+    for (int k = 0; k < 4; ++k)
+      v += a[static_cast<std::size_t>(i * 4 + k)] * out[static_cast<std::size_t>(k)];
+    residual += v * v;
+  }
+  return residual <= 1e-18 * bound * bound;
+}
+
 }  // namespace
 
 Pose fit_rigid(const Vec3* from, const Vec3* to, std::size_t n) {
@@ -136,7 +226,13 @@ Pose fit_rigid(const Vec3* from, const Vec3* to, std::size_t n) {
                                     sxx - syy - szz,  sxy + syx, szx + sxz, szx - sxz, sxy + syx,
                                     -sxx + syy - szz, syz + szy, sxy - syx, szx + sxz, syz + szy,
                                     -sxx - syy + szz};
-  const auto e = dominant_eigenvector(nmat);
+  // Upper bound of the largest eigenvalue: (|a|^2 + |b|^2) / 2 summed over the pairs.
+  double bound = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    bound += (squared_distance(from[i], cf) + squared_distance(to[i], ct)) / 2;
+  }
+  std::array<double, 4> e;
+  if (!dominant_eigenvector_fast(nmat, bound, e)) e = dominant_eigenvector(nmat);
   const double len = std::sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2] + e[3] * e[3]);
   const Quat q = len > 0 ? Quat{e[0] / len, e[1] / len, e[2] / len, e[3] / len} : Quat{};
   pose.rotation = to_matrix(q);

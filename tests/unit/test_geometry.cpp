@@ -1,6 +1,7 @@
 #include <doctest/doctest.h>
 
 #include <cmath>
+#include <random>
 
 #include "mocap/geometry.hpp"
 
@@ -28,6 +29,62 @@ TEST_CASE("fit_rigid recovers a known pose") {
   const Pose fit = fit_rigid(from, to, 5);
   CHECK(rms_residual(fit, from, to, 5) < 1e-9);
   CHECK(fit.rotation.determinant() == doctest::Approx(1.0));
+}
+
+TEST_CASE("fit_rigid is the least-squares rotation, for any rotation angle and noise") {
+  // No small turn of the fitted pose about its fitted centroid fits better.
+  std::mt19937 random(5);
+  std::normal_distribution<double> gauss(0, 1);
+  std::uniform_real_distribution<double> angle(0, 3.14159);
+  for (int trial = 0; trial < 300; ++trial) {
+    CAPTURE(trial);
+    const std::size_t n = 3 + static_cast<std::size_t>(trial % 8);
+    Vec3 axis{gauss(random), gauss(random), gauss(random)};
+    axis = axis / norm(axis);
+    // Include turns of almost half a revolution, where the quaternion's w is near 0.
+    const double half = (trial % 5 == 0 ? 3.14159 - 1e-4 * (trial % 3) : angle(random)) / 2;
+    Pose truth;
+    truth.rotation = to_matrix(Quat{std::cos(half), axis.x * std::sin(half),
+                                    axis.y * std::sin(half), axis.z * std::sin(half)});
+    truth.translation = {gauss(random) * 500, gauss(random) * 500, 1000};
+    const double noise = trial % 3 == 0 ? 0.0 : (trial % 3 == 1 ? 1.0 : 30.0);
+    Vec3 from[10], to[10];
+    for (std::size_t i = 0; i < n; ++i) {
+      from[i] = Vec3{gauss(random), gauss(random), gauss(random)} * 80.0;
+      to[i] = truth.apply(from[i]) + Vec3{gauss(random), gauss(random), gauss(random)} * noise;
+    }
+    const Pose fit = fit_rigid(from, to, n);
+    CHECK(fit.rotation.determinant() == doctest::Approx(1.0).epsilon(1e-9));
+    const double best = rms_residual(fit, from, to, n);
+    if (noise == 0) CHECK(best < 1e-6);
+    for (int k = 0; k < 6; ++k) {
+      const double e = 1e-3, c = std::cos(e / 2), s = std::sin(e / 2);
+      const Quat turns[6] = {{c, s, 0, 0},  {c, -s, 0, 0}, {c, 0, s, 0},
+                             {c, 0, -s, 0}, {c, 0, 0, s},  {c, 0, 0, -s}};
+      Vec3 centroid;
+      for (std::size_t i = 0; i < n; ++i) centroid += to[i];
+      centroid = centroid / static_cast<double>(n);
+      Pose turned;
+      turned.rotation = to_matrix(turns[k]) * fit.rotation;
+      turned.translation = centroid + to_matrix(turns[k]) * (fit.translation - centroid);
+      CHECK(rms_residual(turned, from, to, n) >= best - 1e-9);
+    }
+  }
+}
+
+TEST_CASE("fit_rigid on degenerate sets returns a rotation that maps the centroids") {
+  const Vec3 line[4] = {{0, 0, 0}, {10, 0, 0}, {20, 0, 0}, {35, 0, 0}};
+  const Vec3 same[3] = {{5, 5, 5}, {5, 5, 5}, {5, 5, 5}};
+  const Pose truth = known_pose();
+  for (const Vec3* from : {line, same}) {
+    for (const std::size_t n : {std::size_t{1}, std::size_t{2}, std::size_t{3}}) {
+      Vec3 to[4];
+      for (std::size_t i = 0; i < n; ++i) to[i] = truth.apply(from[i]);
+      const Pose fit = fit_rigid(from, to, n);
+      CHECK(fit.rotation.determinant() == doctest::Approx(1.0));
+      CHECK(rms_residual(fit, from, to, n) < 1e-6);
+    }
+  }
 }
 
 TEST_CASE("fit_triangle agrees with fit_rigid on three points") {

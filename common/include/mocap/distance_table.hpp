@@ -72,7 +72,7 @@ class DistanceTable {
 
  private:
   std::size_t bucket_of(double length) const {
-    const auto b = static_cast<std::size_t>(length / kBucketMm);
+    const auto b = static_cast<std::size_t>(length * (1 / kBucketMm));
     return b < buckets_ ? b : buckets_ - 1;
   }
 
@@ -94,6 +94,7 @@ class DistanceTable {
   std::vector<float> matrix_;
   std::vector<Pair> pairs_;
   std::vector<Pair> scratch_;
+  std::vector<double> xs_, ys_, zs_;
   std::vector<std::uint32_t> starts_;       ///< buckets_ + 1 offsets into pairs_
   std::size_t slots_ = 0;                   ///< grid hash slots, a power of two
   std::vector<std::uint32_t> cell_start_;   ///< slots_ + 1 offsets into cell_points_
