@@ -253,34 +253,47 @@ Mat3 triangle_frame(const Vec3* t) {
 
 }  // namespace
 
-Pose fit_triangle(const Vec3* from, const Vec3* to) {
+TriangleTemplate prepare_triangle(const Vec3* from) {
+  TriangleTemplate t;
+  const Mat3 frame = triangle_frame(from);
+  t.frame_t = frame.transposed();
+  t.centroid = (from[0] + from[1] + from[2]) / 3.0;
+  for (int i = 0; i < 3; ++i) {
+    const Vec3 local = t.frame_t * (from[i] - t.centroid);
+    t.u[i] = local.x;
+    t.v[i] = local.y;
+  }
+  return t;
+}
+
+Pose fit_triangle(const TriangleTemplate& from, const Vec3* to) {
   // Three points are coplanar, so the least-squares rotation maps one plane onto the other and
-  // then turns within it by the 2-D Procrustes angle, which has a closed form.
-  const Mat3 frames = triangle_frame(to) * triangle_frame(from).transposed();
-  const Vec3 cf = (from[0] + from[1] + from[2]) / 3.0, ct = (to[0] + to[1] + to[2]) / 3.0;
-  const Vec3 n = cross(to[1] - to[0], to[2] - to[0]);
-  const Vec3 axis = n / norm(n);
+  // then turns within it by the 2-D Procrustes angle, which has a closed form. In the frames of
+  // the two triangles that angle's sine and cosine are sums over the vertices' in-plane
+  // coordinates: rotation = frame(to) * turn about z * frame(from)^T.
+  const Mat3 to_frame = triangle_frame(to);
+  const Vec3 ct = (to[0] + to[1] + to[2]) / 3.0;
+  const Vec3 ex{to_frame.m[0], to_frame.m[3], to_frame.m[6]};
+  const Vec3 ey{to_frame.m[1], to_frame.m[4], to_frame.m[7]};
   double s = 0, c = 0;
   for (int i = 0; i < 3; ++i) {
-    const Vec3 a = frames * (from[i] - cf), b = to[i] - ct;
-    s += dot(cross(a, b), axis);
-    c += dot(a, b);
+    const Vec3 b = to[i] - ct;
+    const double bu = dot(b, ex), bv = dot(b, ey);
+    s += from.u[i] * bv - from.v[i] * bu;
+    c += from.u[i] * bu + from.v[i] * bv;
   }
   const double len = std::sqrt(s * s + c * c);
+  const double sn = len > 0 ? s / len : 0, cs = len > 0 ? c / len : 1;
+  Mat3 turn;
+  turn.m = {cs, -sn, 0, sn, cs, 0, 0, 0, 1};
   Pose pose;
-  pose.rotation = frames;
-  if (len > 0) {
-    // Rodrigues' formula with the angle's sine and cosine straight from the sums: no trig.
-    const double sn = s / len, cs = c / len, k = 1 - cs;
-    const double x = axis.x, y = axis.y, z = axis.z;
-    Mat3 turn;
-    turn.m = {cs + k * x * x,     k * x * y - sn * z, k * x * z + sn * y,
-              k * x * y + sn * z, cs + k * y * y,     k * y * z - sn * x,
-              k * x * z - sn * y, k * y * z + sn * x, cs + k * z * z};
-    pose.rotation = turn * frames;
-  }
-  pose.translation = ct - pose.rotation * cf;
+  pose.rotation = to_frame * (turn * from.frame_t);
+  pose.translation = ct - pose.rotation * from.centroid;
   return pose;
+}
+
+Pose fit_triangle(const Vec3* from, const Vec3* to) {
+  return fit_triangle(prepare_triangle(from), to);
 }
 
 double rms_residual(const Pose& pose, const Vec3* from, const Vec3* to, std::size_t n) {

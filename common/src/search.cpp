@@ -149,7 +149,8 @@ void fit_observed(const Part& part, Candidate& c) {
 
 /// Completes a candidate from its seed triangle: pose, other vertices, final fit and score.
 void place_from_seed(const Part& part, const Cloud& cloud, const DistanceTable& table,
-                     const SeedTriangle& seed, int p, int q, int r, Candidate& c) {
+                     const SeedTriangle& seed, const TriangleTemplate& seed_shape, int p, int q,
+                     int r, Candidate& c) {
   const std::size_t n = part.size();
   const auto a = static_cast<std::size_t>(seed.a), b = static_cast<std::size_t>(seed.b),
              cs = static_cast<std::size_t>(seed.c);
@@ -161,7 +162,7 @@ void place_from_seed(const Part& part, const Cloud& cloud, const DistanceTable& 
   c.positions[cs] = cloud.points[r];
   const Vec3 from[3] = {part.shape[a], part.shape[b], part.shape[cs]};
   const Vec3 to[3] = {c.positions[a], c.positions[b], c.positions[cs]};
-  c.pose = fit_triangle(from, to);
+  c.pose = fit_triangle(seed_shape, to);
   c.residual_mm = rms_residual(c.pose, from, to, 3);
   bool grew = false;
   for (std::size_t s = 0; s < n; ++s) {
@@ -291,6 +292,8 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
     const double dbc = part.dist(seed.b, seed.c), tbc = part.tol(seed.b, seed.c);
     const auto sa = static_cast<std::size_t>(seed.a), sb = static_cast<std::size_t>(seed.b),
                sc = static_cast<std::size_t>(seed.c);
+    const Vec3 seed_vertices[3] = {part.shape[sa], part.shape[sb], part.shape[sc]};
+    const TriangleTemplate seed_shape = prepare_triangle(seed_vertices);
     const auto fac = static_cast<float>(dac), ftac = static_cast<float>(tac);
     const auto fbc = static_cast<float>(dbc), ftbc = static_cast<float>(tbc);
     // Each candidate's points on this seed's vertices, to skip triangles already placed.
@@ -308,7 +311,7 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
         if (t == triple) return;
       }
       Candidate& c = out.add(n);
-      place_from_seed(part, cloud, table, seed, p, q, r, c);
+      place_from_seed(part, cloud, table, seed, seed_shape, p, q, r, c);
       const std::uint64_t key = points_key(c.points);
       for (std::size_t i = 0; i + 1 < out.size(); ++i) {
         if (scratch.keys[i] == key && same_assignment(out[i], c)) {

@@ -75,9 +75,20 @@ struct Pose {
 /// rotation; with fewer it still returns a pose that maps the centroids onto each other.
 Pose fit_rigid(const Vec3* from, const Vec3* to, std::size_t n);
 
+/// What fit_triangle needs of its `from` triangle, made once when one template triangle is fitted
+/// to many (the search fits each seed to every matching triple of a frame).
+struct TriangleTemplate {
+  Mat3 frame_t;   ///< transposed frame of the triangle (see fit_triangle)
+  Vec3 centroid;  ///< of the three vertices
+  double u[3]{};  ///< vertex coordinates about the centroid along the first edge
+  double v[3]{};  ///< and normal to it in the triangle's plane
+};
+TriangleTemplate prepare_triangle(const Vec3* from);
+
 /// Least-squares rigid fit of one triangle onto another (the same result as fit_rigid for three
 /// points, in closed form and several times cheaper). Needs non-degenerate triangles.
 Pose fit_triangle(const Vec3* from, const Vec3* to);
+Pose fit_triangle(const TriangleTemplate& from, const Vec3* to);
 
 /// Root mean square of |pose(from[i]) - to[i]|.
 double rms_residual(const Pose& pose, const Vec3* from, const Vec3* to, std::size_t n);
