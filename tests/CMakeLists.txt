@@ -67,7 +67,7 @@ add_subdirectory(deploy)
 
 # Tests that assert on deadlines of a few tens of milliseconds: they run in the normal build;
 # the sanitizer builds (2-10 times slower) leave them out (scripts/sanitize.sh, -LE timing).
-foreach(t test_faults test_multihost_netns)
+foreach(t test_faults test_multihost_netns test_overload)
   if(TEST ${t})
     set_property(TEST ${t} APPEND PROPERTY LABELS timing)
   endif()

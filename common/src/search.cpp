@@ -18,15 +18,19 @@ void make_room(std::vector<T>& v, std::size_t n) {
 
 }  // namespace
 
-Candidate& CandidateSet::add(std::size_t slots) {
-  if (size_ == pool_.size()) {
-    // Grown in steps that double it, each candidate's buffers sized once for any part.
-    pool_.resize(std::max<std::size_t>(64, 2 * pool_.size()));
-    for (std::size_t i = size_; i < pool_.size(); ++i) {
-      pool_[i].points.reserve(std::max(slots, kMaxPartMarkers / 4));
-      pool_[i].positions.reserve(std::max(slots, kMaxPartMarkers / 4));
-    }
+void CandidateSet::reserve(std::size_t candidates, std::size_t slots) {
+  if (pool_.size() >= candidates) return;
+  const std::size_t had = pool_.size();
+  pool_.resize(candidates);
+  for (std::size_t i = had; i < pool_.size(); ++i) {
+    pool_[i].points.reserve(slots);
+    pool_[i].positions.reserve(slots);
   }
+}
+
+Candidate& CandidateSet::add(std::size_t slots) {
+  // Grown in steps that double it, each candidate's buffers sized for this part.
+  if (size_ == pool_.size()) reserve(std::max<std::size_t>(64, 2 * pool_.size()), slots);
   Candidate& c = pool_[size_++];
   c.points.assign(slots, -1);
   c.positions.resize(slots);

@@ -5,12 +5,14 @@
 #include <sys/resource.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <ostream>
 #include <random>
 
@@ -197,6 +199,10 @@ nlohmann::json run_pipeline(const Args& args) {
   };
   const nlohmann::json rss_start = rss_of();
   nlohmann::json rss_end = rss_start;  ///< the last sample while the ingest still ran
+  // Once a second while frames flow: memory over the run, to tell a queue filling to its bound
+  // from a leak. `rss_warm` is the sample 10 s after the first frame (buffers and queues warm).
+  nlohmann::json rss_series = nlohmann::json::array(), rss_warm;
+  std::optional<std::chrono::steady_clock::time_point> first_frame;
   const std::vector<double> cpu_start = cpu_of();
   const double self_start = self_cpu();
   std::vector<double> cpu_end = cpu_start;
@@ -254,6 +260,7 @@ nlohmann::json run_pipeline(const Args& args) {
     const client::Frame* f = sub.next(std::chrono::milliseconds(100));
     const auto now = std::chrono::steady_clock::now();
     if (f) {
+      if (!first_frame) first_frame = now;
       last_frame = now;
       ++received;
       latency.push_back(f->latency_us());
@@ -284,7 +291,15 @@ nlohmann::json run_pipeline(const Args& args) {
       std::fflush(stderr);
     }
     if (now - last_progress > std::chrono::seconds(1) || done) {
-      if (!ingest_done) rss_end = rss_of();
+      if (!ingest_done) {
+        rss_end = rss_of();
+        if (first_frame) {
+          const double t = std::chrono::duration<double>(now - *first_frame).count();
+          rss_end["t_s"] = std::round(t * 10) / 10;
+          rss_series.push_back(rss_end);
+          if (rss_warm.is_null() && t >= 10) rss_warm = rss_end;
+        }
+      }
       last_progress = now;
     }
     if (done) break;
@@ -358,7 +373,9 @@ nlohmann::json run_pipeline(const Args& args) {
       {"searcher_processes", searchers},
       {"faults_injected", faults},
       {"rss_start", rss_start},
+      {"rss_warm", rss_warm},
       {"rss_end", rss_end},
+      {"rss_series", rss_series},
       {"subscriber_gaps", sub.stats().gaps},
       {"interrupted", interrupted},
   };

@@ -1,6 +1,7 @@
 #include "selector.hpp"
 
 #include <algorithm>
+#include <array>
 #include <deque>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -34,7 +35,7 @@ struct Counters {
   std::uint64_t clouds = 0, batches = 0, published = 0, complete = 0, partial = 0;
   std::uint64_t late_sets = 0, late_clouds = 0, invalid = 0, wrong_model = 0, orphans = 0;
   std::uint64_t overflow = 0, cloud_gaps = 0, batch_gaps = 0, stream_changes = 0;
-  std::uint64_t send_failed = 0, shape_updates = 0, skipped_stale = 0;
+  std::uint64_t send_failed = 0, shape_updates = 0, skipped_stale = 0, skipped_sets = 0;
 };
 
 /// One frame waiting for its candidate sets.
@@ -80,13 +81,26 @@ class Selector {
         model_log_(kName, "wrong_model") {
     delay_ = net::DelayTracker(static_cast<std::int64_t>(config.deadline_ms * 1e6));
     set_ptrs_.resize(model_.parts.size());
+    // Every frame the selector may hold, with room for a full candidate set per part, made now:
+    // memory is flat from the start, under overload too, and frames allocate nothing.
+    const std::size_t most = SearchOptions{}.max_candidates;
+    for (int i = 0; i < config.max_pending + 2; ++i) {
+      auto p = std::make_unique<Pending>();
+      p->reset(model_.parts.size(), 0);
+      for (std::size_t part = 0; part < model_.parts.size(); ++part) {
+        p->sets[part].reserve(most, model_.parts[part].size());
+      }
+      p->early.reserve(model_.parts.size());
+      free_.push_back(std::move(p));
+    }
   }
 
   int run();
 
  private:
-  void on_cloud(zmq::message_t& msg);
-  void on_batch(zmq::message_t& msg);
+  /// `r` is the message opened (checksum, verifier and version checked once, by on_message).
+  void on_cloud(const wire::Received& r);
+  void on_batch(zmq::message_t& msg, const wire::Received& r);
   /// A message on the PULL: a cloud from the ingest or a batch from a searcher.
   void on_message(zmq::message_t& msg);
   /// Files a verified batch under its frame (or keeps it until its stream's first cloud).
@@ -98,6 +112,17 @@ class Selector {
   void publish(Pending& p);
   void send_model();
   bool is_late(std::uint64_t frame) const { return have_published_ && frame <= last_published_; }
+  bool was_skipped(std::uint64_t frame) const {
+    return skipped_[frame % skipped_.size()] == frame + 1;
+  }
+  /// Gives back the frame's entry, if it has one and no cloud yet (sets that came first).
+  void drop_waiting(std::uint64_t frame);
+  /// Back to the free list; its messages are let go at once (a message received zero-copy keeps
+  /// ZeroMQ's whole receive buffer alive).
+  void release(std::unique_ptr<Pending> p) {
+    p->early.clear();
+    free_.push_back(std::move(p));
+  }
   nlohmann::json summary() const;
 
   Config config_;
@@ -115,6 +140,10 @@ class Selector {
   bool have_stream_ = false;
   std::uint64_t last_published_ = 0;
   bool have_published_ = false;
+  /// Frames whose cloud was skipped as stale (frame + 1 at frame % size; 0 empty): their
+  /// candidate sets are dropped and counted as they come, rather than waiting as orphans for a
+  /// cloud that will not come (under overload that would be most of the pending frames).
+  std::array<std::uint64_t, 4096> skipped_{};
   Labeling current_, previous_;
   bool have_previous_ = false;
   SelectScratch scratch_;
@@ -153,9 +182,9 @@ Pending* Selector::find_or_add(std::uint64_t frame) {
 void Selector::on_message(zmq::message_t& msg) {
   const wire::Received r = wire::open(msg.data(), msg.size());
   if (r.type() == fb::Body::MarkerCloud) {
-    on_cloud(msg);
+    on_cloud(r);
   } else if (r.type() == fb::Body::CandidateBatch) {
-    on_batch(msg);
+    on_batch(msg, r);
   } else {
     ++counters_.invalid;
     invalid_log_.hit(r.detail.empty() ? std::string("neither a cloud nor a candidate batch")
@@ -163,9 +192,8 @@ void Selector::on_message(zmq::message_t& msg) {
   }
 }
 
-void Selector::on_cloud(zmq::message_t& msg) {
+void Selector::on_cloud(const wire::Received& r) {
   ++counters_.clouds;
-  const wire::Received r = wire::open(msg.data(), msg.size());
   const fb::MarkerCloud& in = *r.envelope->body_as_MarkerCloud();
   counters_.cloud_gaps += cloud_seq_.seen(r.origin().sender, r.origin().sequence);
   if (!have_stream_ || in.stream() != stream_) {
@@ -175,13 +203,14 @@ void Selector::on_cloud(zmq::message_t& msg) {
     }
     // A new source run: its frame numbers start again; nothing of the old one is kept.
     while (!pending_.empty()) {
-      free_.push_back(std::move(pending_.front()));
+      release(std::move(pending_.front()));
       pending_.pop_front();
     }
     stream_ = in.stream();
     have_stream_ = true;
     have_published_ = false;
     have_previous_ = false;
+    skipped_.fill(0);
     adaptation_.reset();
     adopt_unknown_stream_ = true;
   }
@@ -194,6 +223,8 @@ void Selector::on_cloud(zmq::message_t& msg) {
   if (delay_.stale(net::now_ns() - in.capture_ns())) {
     ++counters_.skipped_stale;
     stale_log_.hit("overloaded: skipped a cloud older than the deadline");
+    skipped_[in.frame() % skipped_.size()] = in.frame() + 1;
+    drop_waiting(in.frame());
     return;
   }
   Pending& p = *find_or_add(in.frame());
@@ -250,9 +281,8 @@ bool Selector::apply_batch(Pending& p, const fb::CandidateBatch& batch) {
   return true;
 }
 
-void Selector::on_batch(zmq::message_t& msg) {
+void Selector::on_batch(zmq::message_t& msg, const wire::Received& r) {
   ++counters_.batches;
-  const wire::Received r = wire::open(msg.data(), msg.size());
   const fb::CandidateBatch& batch = *r.envelope->body_as_CandidateBatch();
   counters_.batch_gaps += batch_seq_.seen(r.origin().sender, r.origin().sequence);
   if (batch.model_id() != model_id_) {
@@ -280,12 +310,26 @@ void Selector::route_batch(zmq::message_t& msg, const fb::CandidateBatch& batch)
                   " already published or of an old stream");
     return;
   }
+  if (was_skipped(batch.frame())) {
+    ++counters_.skipped_sets;
+    return;
+  }
   Pending& p = *find_or_add(batch.frame());
   if (p.have_cloud) {
     apply_batch(p, batch);
   } else {
     p.early.push_back(std::move(msg));
   }
+}
+
+void Selector::drop_waiting(std::uint64_t frame) {
+  auto it = std::lower_bound(
+      pending_.begin(), pending_.end(), frame,
+      [](const std::unique_ptr<Pending>& p, std::uint64_t f) { return p->frame < f; });
+  if (it == pending_.end() || (*it)->frame != frame || (*it)->have_cloud) return;
+  counters_.skipped_sets += (*it)->early.size();
+  release(std::move(*it));
+  pending_.erase(it);
 }
 
 void Selector::flush(Clock::time_point now) {
@@ -307,7 +351,7 @@ void Selector::flush(Clock::time_point now) {
     } else {
       break;
     }
-    free_.push_back(std::move(pending_.front()));
+    release(std::move(pending_.front()));
     pending_.pop_front();
   }
 }
@@ -378,7 +422,8 @@ nlohmann::json Selector::summary() const {
           {"stream_changes", c.stream_changes},
           {"send_failed", c.send_failed},
           {"shape_updates", c.shape_updates},
-          {"skipped_stale", c.skipped_stale}};
+          {"skipped_stale", c.skipped_stale},
+          {"skipped_sets", c.skipped_sets}};
 }
 
 int Selector::run() {

@@ -39,6 +39,8 @@ class CandidateSet {
   void clear() { size_ = 0; }
   /// Appends a slot sized for `slots` markers and returns it (reusing old storage).
   Candidate& add(std::size_t slots);
+  /// Storage for `candidates` candidates of `slots` markers, made now rather than by add().
+  void reserve(std::size_t candidates, std::size_t slots);
   void pop() { --size_; }
   /// Sorts by score, best first, and keeps at most `limit`.
   void sort_and_trim(std::size_t limit);
