@@ -88,6 +88,15 @@ const std::vector<Key>& keys() {
          return true;
        },
        "a number of milliseconds in [0, 60000]"},
+      {"stale_ms",
+       "searchers, selector: skip a cloud this much later than the quickest lately (overload)",
+       [](const Config& c) { return nlohmann::json(c.stale_ms); },
+       [](Config& c, const nlohmann::json& v) {
+         if (!v.is_number() || v.get<double>() < 0 || v.get<double>() > 60000) return false;
+         c.stale_ms = v.get<double>();
+         return true;
+       },
+       "a number of milliseconds in [0, 60000]"},
       whole("max_pending", "selector: frames waiting for candidate sets at most", self, cself,
             &Config::max_pending, 1, 100000),
       whole("max_points", "clouds with more points are rejected", self, cself, &Config::max_points,

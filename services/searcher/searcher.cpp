@@ -135,7 +135,7 @@ int main(int argc, const char* const* argv) {
     net::BurstLog invalid(kName, "invalid_cloud"), dropped(kName, "send_dropped");
     net::Poller poller({&sub, &updates});
     std::vector<zmq::message_t> backlog(256);  ///< clouds taken off the socket in one go
-    net::DelayTracker delay(static_cast<std::int64_t>(config.deadline_ms * 1e6));
+    net::DelayTracker delay(static_cast<std::int64_t>(config.stale_ms * 1e6));
     const auto stale_wait = std::chrono::microseconds(static_cast<long>(config.deadline_ms * 1000));
     net::BurstLog skipped(kName, "skipped_stale");
     zmq::message_t msg;
@@ -211,8 +211,8 @@ int main(int argc, const char* const* argv) {
         while (updates.recv(msg, zmq::recv_flags::dontwait)) on_update(msg);
       }
       if (!poller.readable(0)) continue;
-      // Take everything queued, then search only the clouds that can still make the selector's
-      // deadline (overload policy: skip stale frames, never work through a queue of them). A
+      // Take everything queued, then search only the clouds not older than stale_ms (overload
+      // policy: skip stale frames, never work through a queue of them). A
       // cloud's age is its delay beyond the smallest delay seen lately, so the clocks of the
       // ingest's host and this one need not agree.
       std::size_t queued = 0;

@@ -79,7 +79,7 @@ class Selector {
         invalid_log_(kName, "invalid_message"),
         late_log_(kName, "late_set"),
         model_log_(kName, "wrong_model") {
-    delay_ = net::DelayTracker(static_cast<std::int64_t>(config.deadline_ms * 1e6));
+    delay_ = net::DelayTracker(static_cast<std::int64_t>(config.stale_ms * 1e6));
     set_ptrs_.resize(model_.parts.size());
     // Every frame the selector may hold, with room for a full candidate set per part, made now:
     // memory is flat from the start, under overload too, and frames allocate nothing.
@@ -218,8 +218,8 @@ void Selector::on_cloud(const wire::Received& r) {
     ++counters_.late_clouds;
     return;
   }
-  // Overload policy: a cloud that arrives later than the deadline (its delay beyond the quickest
-  // seen lately) can no longer be published on time: it is skipped and counted, not queued.
+  // Overload policy: a cloud that arrives more than stale_ms late (its delay beyond the quickest
+  // seen lately) is skipped and counted, not queued.
   if (delay_.stale(net::now_ns() - in.capture_ns())) {
     ++counters_.skipped_stale;
     stale_log_.hit("overloaded: skipped a cloud older than the deadline");

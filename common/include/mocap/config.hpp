@@ -48,7 +48,11 @@ struct Config {
   std::string updates_bind = "tcp://127.0.0.1:7104", updates_connect = "tcp://127.0.0.1:7104";
   std::string input_bind;  ///< ingest's live input (PULL); empty: not listening
   double deadline_ms = 5;  ///< selector: publish this long after the cloud, answered or not
-  int max_pending = 64;    ///< selector: frames waiting for candidate sets at most
+  /// Searchers and selector skip a cloud whose delay exceeds the quickest one seen lately by
+  /// more than this (the overload policy). Above deadline_ms, so that a scheduler stall of a few
+  /// milliseconds costs a late frame rather than a lost one.
+  double stale_ms = 20;
+  int max_pending = 64;  ///< selector: frames waiting for candidate sets at most
   /// Clouds with more points are rejected: the distance table is points x points (2000 points:
   /// 16 MB a searcher), far above any real scene (8 subjects with ghosts: about 500).
   int max_points = 2000;
