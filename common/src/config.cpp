@@ -56,6 +56,16 @@ Key whole(const char* name, const char* help, Owner& (*owner)(Config&),
           "a whole number in range"};
 }
 
+Key milliseconds(const char* name, const char* help, double Config::*member) {
+  return {name, help, [member](const Config& c) { return nlohmann::json(c.*member); },
+          [member](Config& c, const nlohmann::json& v) {
+            if (!v.is_number() || v.get<double>() < 0 || v.get<double>() > 60000) return false;
+            c.*member = v.get<double>();
+            return true;
+          },
+          "a number of milliseconds in [0, 60000]"};
+}
+
 Config& self(Config& c) { return c; }
 const Config& cself(const Config& c) { return c; }
 SocketOptions& sockets(Config& c) { return c.sockets; }
@@ -80,23 +90,12 @@ const std::vector<Key>& keys() {
            &Config::updates_connect),
       text("input_bind", "ingest: live input PULL socket for a camera bridge (empty: none)",
            &Config::input_bind),
-      {"deadline_ms", "selector: publish a frame this long after its cloud arrived",
-       [](const Config& c) { return nlohmann::json(c.deadline_ms); },
-       [](Config& c, const nlohmann::json& v) {
-         if (!v.is_number() || v.get<double>() < 0 || v.get<double>() > 60000) return false;
-         c.deadline_ms = v.get<double>();
-         return true;
-       },
-       "a number of milliseconds in [0, 60000]"},
-      {"stale_ms",
-       "searchers, selector: skip a cloud this much later than the quickest lately (overload)",
-       [](const Config& c) { return nlohmann::json(c.stale_ms); },
-       [](Config& c, const nlohmann::json& v) {
-         if (!v.is_number() || v.get<double>() < 0 || v.get<double>() > 60000) return false;
-         c.stale_ms = v.get<double>();
-         return true;
-       },
-       "a number of milliseconds in [0, 60000]"},
+      milliseconds("deadline_ms", "selector: publish a frame this long after its cloud arrived",
+                   &Config::deadline_ms),
+      milliseconds("stale_ms",
+                   "searchers, selector: skip a cloud this much later than the quickest lately "
+                   "(overload)",
+                   &Config::stale_ms),
       whole("max_pending", "selector: frames waiting for candidate sets at most", self, cself,
             &Config::max_pending, 1, 100000),
       whole("max_points", "clouds with more points are rejected", self, cself, &Config::max_points,
