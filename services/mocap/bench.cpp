@@ -52,8 +52,8 @@ nlohmann::json pipeline(const std::vector<std::string>& words) {
   std::vector<const char*> argv = {"mocap", "run"};
   for (const auto& w : words) argv.push_back(w.c_str());
   const Args args(static_cast<int>(argv.size()), argv.data(), 2,
-                  {"model", "replay", "rate", "duration", "searchers", "deadline-ms", "frames",
-                   "logs", "latency-out", "latency-label"},
+                  {"model", "replay", "rate", "duration", "searchers", "deadline-ms", "stale-ms",
+                   "frames", "logs", "latency-out", "latency-label"},
                   {"loop", "json", "quiet"});
   return run_pipeline(args);
 }

@@ -39,6 +39,7 @@ and ends with a summary; Ctrl-C stops everything.
   --duration S        stop after S seconds
   --searchers N       searcher processes; the parts are split over them (default: one per part)
   --deadline-ms MS    the selector's deadline after each cloud (default 5)
+  --stale-ms MS       searchers and selector skip clouds this much late (default 20)
   --logs DIR          write each service's log to DIR/<service>.log (default: a temporary
                       directory, removed at the end unless a service failed)
   --latency-out FILE  also write every frame's latency to FILE (JSON, for the plots)
@@ -96,6 +97,7 @@ nlohmann::json run_pipeline(const Args& args) {
       static_cast<std::size_t>(args.integer("searchers", static_cast<long>(model.parts.size()), 1,
                                             static_cast<long>(model.parts.size())));
   const double deadline_ms = args.number("deadline-ms", config.deadline_ms, 0, 60000);
+  const double stale_ms = args.number("stale-ms", config.stale_ms, 0, 60000);
   const bool quiet = args.flag("quiet");
   const std::string bin = executable_dir();
 
@@ -129,7 +131,8 @@ nlohmann::json run_pipeline(const Args& args) {
   };
 
   auto selector =
-      start("mocap-selector", "mocap-selector", {"--deadline-ms", std::to_string(deadline_ms)});
+      start("mocap-selector", "mocap-selector",
+            {"--deadline-ms", std::to_string(deadline_ms), "--stale-ms", std::to_string(stale_ms)});
   wait_ready(*selector, "mocap-selector");
 
   // This process is the subscriber; the selector sends the model description when it sees the
@@ -146,7 +149,8 @@ nlohmann::json run_pipeline(const Args& args) {
   std::vector<std::string> searcher_parts;
   auto start_searcher = [&](std::size_t s) {
     return start("mocap-searcher", "mocap-searcher-" + std::to_string(s + 1),
-                 {"--part", searcher_parts[s], "--deadline-ms", std::to_string(deadline_ms)});
+                 {"--part", searcher_parts[s], "--deadline-ms", std::to_string(deadline_ms),
+                  "--stale-ms", std::to_string(stale_ms)});
   };
   for (std::size_t s = 0; s < searchers; ++s) {
     std::string parts;

@@ -234,7 +234,7 @@ int main(int argc, const char* const* argv) {
         if (why == wire::Rejection::none &&
             delay.stale(arrived_ns - r.envelope->body_as_MarkerCloud()->capture_ns())) {
           ++counters.skipped_stale;
-          skipped.hit("overloaded: skipped a cloud older than the deadline");
+          skipped.hit("overloaded: skipped a cloud later than stale_ms");
           continue;
         }
         if (why == wire::Rejection::none) {

@@ -222,7 +222,7 @@ void Selector::on_cloud(const wire::Received& r) {
   // seen lately) is skipped and counted, not queued.
   if (delay_.stale(net::now_ns() - in.capture_ns())) {
     ++counters_.skipped_stale;
-    stale_log_.hit("overloaded: skipped a cloud older than the deadline");
+    stale_log_.hit("overloaded: skipped a cloud later than stale_ms");
     skipped_[in.frame() % skipped_.size()] = in.frame() + 1;
     drop_waiting(in.frame());
     return;

@@ -88,7 +88,8 @@ TEST_CASE("the selector drops bad buffers and clouds, counts them, and labels th
   const std::string model_path = dir.file("synth.model.json");
   save_model(model_path, synth::model());
   Endpoints ep;
-  ChildProcess selector(ep.args("mocap-selector", model_path, {"--deadline-ms", "10"}));
+  ChildProcess selector(
+      ep.args("mocap-selector", model_path, {"--deadline-ms", "10", "--stale-ms", "10"}));
   REQUIRE(!event(selector, "ready", seconds(10)).is_null());
   client::Subscriber sub(ep.frames);
   zmq::context_t ctx(1);

@@ -141,8 +141,9 @@ TEST_CASE("CURVE end to end: the right keys get frames; a wrong, unlisted or mis
   Keys keys;
   const auto ep = net::LoopbackEndpoints::pick();
   const std::string selector_log = keys.dir.file("selector.log");
-  ChildProcess selector(
-      args("mocap-selector", ep, {"--deadline-ms", "200"}, keys.flags("selector")), selector_log);
+  ChildProcess selector(args("mocap-selector", ep, {"--deadline-ms", "200", "--stale-ms", "200"},
+                             keys.flags("selector")),
+                        selector_log);
   REQUIRE(!event(selector, "ready", seconds(10)).is_null());
   ChildProcess searcher(args("mocap-searcher", ep, {"--all-parts"}, keys.flags("searcher")));
   REQUIRE(!event(searcher, "ready", seconds(10)).is_null());
@@ -188,8 +189,8 @@ TEST_CASE("the live input admits only listed camera bridges") {
   Keys keys;
   const auto ep = net::LoopbackEndpoints::pick();
   const std::string input = "tcp://127.0.0.1:" + std::to_string(net::free_tcp_port());
-  ChildProcess selector(
-      args("mocap-selector", ep, {"--deadline-ms", "20"}, keys.flags("selector")));
+  ChildProcess selector(args("mocap-selector", ep, {"--deadline-ms", "20", "--stale-ms", "20"},
+                             keys.flags("selector")));
   REQUIRE(!event(selector, "ready", seconds(10)).is_null());
   const std::string ingest_log = keys.dir.file("ingest.log");
   ChildProcess ingest(args("mocap-ingest", ep, {"--listen", input}, keys.flags("ingest")),

@@ -53,13 +53,14 @@ struct Pipeline {
     if (selector) selector->stop();
   }
   void start_selector() {
-    selector = std::make_unique<ChildProcess>(
-        ep.args("mocap-selector", model_path, {"--deadline-ms", kDeadline}));
+    selector = std::make_unique<ChildProcess>(ep.args(
+        "mocap-selector", model_path, {"--deadline-ms", kDeadline, "--stale-ms", kDeadline}));
     REQUIRE(!event(*selector, "ready", seconds(10)).is_null());
   }
   void start_searcher(std::size_t p) {
     searchers[p] = std::make_unique<ChildProcess>(ep.args(
-        "mocap-searcher", model_path, {"--part", model.parts[p].name, "--deadline-ms", kDeadline}));
+        "mocap-searcher", model_path,
+        {"--part", model.parts[p].name, "--deadline-ms", kDeadline, "--stale-ms", kDeadline}));
     REQUIRE(!event(*searchers[p], "ready", seconds(10)).is_null());
   }
   void start_ingest() {

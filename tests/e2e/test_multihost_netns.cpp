@@ -162,15 +162,18 @@ TEST_CASE("four hosts: labeled as on one machine, and a 2 s cable cut on a searc
     const std::string expected = dir.file("expected.jsonl");
     label_offline(model_path, data("hamner_running.trc"), expected);
     // A deadline long enough that no part is ever late on a loaded CI machine.
-    auto selector = start("d", "mocap-selector", model_path, {"--deadline-ms", "5000"});
+    auto selector =
+        start("d", "mocap-selector", model_path, {"--deadline-ms", "5000", "--stale-ms", "5000"});
     REQUIRE(!event(*selector, "ready", seconds(10)).is_null());
     const std::string recorded = dir.file("recorded.jsonl");
     auto sub = start("d", "mocap-sub", model_path,
                      {"--record", recorded, "--count", std::to_string(frames), "--quiet"});
     REQUIRE(!event(*sub, "ready", seconds(10)).is_null());
-    // The searchers skip clouds older than the deadline behind the newest: same deadline.
-    auto b = start("b", "mocap-searcher", model_path, {"--part", split.b, "--deadline-ms", "5000"});
-    auto c = start("c", "mocap-searcher", model_path, {"--part", split.c, "--deadline-ms", "5000"});
+    // The searchers skip clouds more than stale_ms late: the same long limit, so none is skipped.
+    auto b = start("b", "mocap-searcher", model_path,
+                   {"--part", split.b, "--deadline-ms", "5000", "--stale-ms", "5000"});
+    auto c = start("c", "mocap-searcher", model_path,
+                   {"--part", split.c, "--deadline-ms", "5000", "--stale-ms", "5000"});
     REQUIRE(!event(*b, "ready", seconds(10)).is_null());
     REQUIRE(!event(*c, "ready", seconds(10)).is_null());
     auto ingest =
@@ -214,16 +217,17 @@ TEST_CASE("four hosts: labeled as on one machine, and a 2 s cable cut on a searc
   SUBCASE("C's cable pulled for 2 s: published on the deadline, C's parts back within 1 s") {
     const std::string deadline = "20";
     const std::size_t rate = 240, total = rate * 8;  // 8 s of frames, the trial looped
-    auto selector = start("d", "mocap-selector", model_path, {"--deadline-ms", deadline});
+    auto selector = start("d", "mocap-selector", model_path,
+                          {"--deadline-ms", deadline, "--stale-ms", deadline});
     REQUIRE(!event(*selector, "ready", seconds(10)).is_null());
     const std::string recorded = dir.file("cut.jsonl");
     auto sub = start("d", "mocap-sub", model_path,
                      {"--record", recorded, "--count", std::to_string(total), "--quiet"});
     REQUIRE(!event(*sub, "ready", seconds(10)).is_null());
-    auto b =
-        start("b", "mocap-searcher", model_path, {"--part", split.b, "--deadline-ms", deadline});
-    auto c =
-        start("c", "mocap-searcher", model_path, {"--part", split.c, "--deadline-ms", deadline});
+    auto b = start("b", "mocap-searcher", model_path,
+                   {"--part", split.b, "--deadline-ms", deadline, "--stale-ms", deadline});
+    auto c = start("c", "mocap-searcher", model_path,
+                   {"--part", split.c, "--deadline-ms", deadline, "--stale-ms", deadline});
     REQUIRE(!event(*b, "ready", seconds(10)).is_null());
     REQUIRE(!event(*c, "ready", seconds(10)).is_null());
     auto ingest = start("a", "mocap-ingest", model_path,

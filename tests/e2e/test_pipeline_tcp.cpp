@@ -33,7 +33,8 @@ TEST_CASE("hamner replayed through eleven-plus searcher processes is labeled as 
 
   const Endpoints ep;
   // A deadline long enough that no part is ever late on a loaded CI machine.
-  ChildProcess selector(ep.args("mocap-selector", model_path, {"--deadline-ms", "5000"}));
+  ChildProcess selector(
+      ep.args("mocap-selector", model_path, {"--deadline-ms", "5000", "--stale-ms", "5000"}));
   REQUIRE(!event(selector, "ready", seconds(10)).is_null());
   const std::string recorded = dir.file("recorded.jsonl");
   ChildProcess sub(ep.args("mocap-sub", model_path,
@@ -42,7 +43,8 @@ TEST_CASE("hamner replayed through eleven-plus searcher processes is labeled as 
   std::vector<std::unique_ptr<ChildProcess>> searchers;
   for (const auto& part : model.parts) {
     searchers.push_back(std::make_unique<ChildProcess>(
-        ep.args("mocap-searcher", model_path, {"--part", part.name, "--deadline-ms", "5000"})));
+        ep.args("mocap-searcher", model_path,
+                {"--part", part.name, "--deadline-ms", "5000", "--stale-ms", "5000"})));
   }
   for (auto& s : searchers) REQUIRE(!event(*s, "ready", seconds(10)).is_null());
   // The searchers subscribe to the clouds (the selector gets them pushed); the subscriber to
@@ -103,10 +105,12 @@ TEST_CASE("late joiners: searchers after the ingest, the subscriber before the s
   for (const char* parts : {"head,torso,pelvis,r_upper_arm,r_forearm,l_upper_arm",
                             "l_forearm,r_thigh,r_shank,l_thigh,l_shank"}) {
     searchers.push_back(std::make_unique<ChildProcess>(
-        ep.args("mocap-searcher", model_path, {"--part", parts, "--deadline-ms", "200"})));
+        ep.args("mocap-searcher", model_path,
+                {"--part", parts, "--deadline-ms", "200", "--stale-ms", "200"})));
   }
   for (auto& s : searchers) REQUIRE(!event(*s, "ready", seconds(10)).is_null());
-  ChildProcess selector(ep.args("mocap-selector", model_path, {"--deadline-ms", "200"}));
+  ChildProcess selector(
+      ep.args("mocap-selector", model_path, {"--deadline-ms", "200", "--stale-ms", "200"}));
   REQUIRE(!event(selector, "ready", seconds(10)).is_null());
 
   // Frames flow once everyone has joined; they must become complete and stay in order.
@@ -132,7 +136,7 @@ TEST_CASE("late joiners: searchers after the ingest, the subscriber before the s
 TEST_CASE("mocap run: the one-command pipeline on the built-in subject, lossless and accurate") {
   const std::string mocap = bin("mocap");
   ChildProcess run({mocap, "run", "--frames", "480", "--searchers", "3", "--deadline-ms", "2000",
-                    "--json", "--quiet"});
+                    "--stale-ms", "2000", "--json", "--quiet"});
   REQUIRE(run.wait(seconds(120)) == 0);
   REQUIRE(!run.lines().empty());
   const auto s = nlohmann::json::parse(run.lines().back());

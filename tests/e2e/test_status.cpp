@@ -45,7 +45,7 @@ nlohmann::json status(const std::vector<std::string>& endpoints, int& rc) {
 
 TEST_CASE("metrics endpoints and mocap status: every service's counters, a dead one reported") {
   const auto ep = net::LoopbackEndpoints::pick();
-  ChildProcess selector(args("mocap-selector", ep, {"--deadline-ms", "200"}));
+  ChildProcess selector(args("mocap-selector", ep, {"--deadline-ms", "200", "--stale-ms", "200"}));
   const auto sel_ready = event(selector, "ready", seconds(10));
   REQUIRE(!sel_ready.is_null());
   ChildProcess searcher(args("mocap-searcher", ep, {"--all-parts"}));
