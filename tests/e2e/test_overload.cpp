@@ -51,8 +51,10 @@ TEST_CASE("overload for 30 s: latency bounded, every skipped frame counted, memo
   // The sets of skipped frames are dropped as they come, not kept waiting for their cloud.
   CHECK(count(selector, "skipped_sets") > 0);
   CHECK(count(selector, "orphans") < offered / 20);
-  // The subscriber saw every published frame, or counted the gap.
-  CHECK(count(s, "frames_received") + count(s, "subscriber_gaps") == published);
+  // The subscriber saw every published frame, or counted the gap (gaps count every message of
+  // the frames socket the PUB dropped, the once-a-second model descriptions too).
+  CHECK(count(s, "frames_received") <= published);
+  CHECK(count(s, "frames_received") + count(s, "subscriber_gaps") >= published);
 
   // Bounded latency: a queue growing for 30 s at 6000 Hz would put seconds here.
   CHECK(s["latency_us_p99"].get<double>() < 100e3);
