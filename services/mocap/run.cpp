@@ -39,7 +39,7 @@ and ends with a summary; Ctrl-C stops everything.
   --duration S        stop after S seconds
   --searchers N       searcher processes; the parts are split over them (default: one per part)
   --deadline-ms MS    the selector's deadline after each cloud (default 5)
-  --stale-ms MS       searchers and selector skip clouds this much late (default 20)
+  --stale-ms MS       searchers and selector skip clouds this much late (default 5)
   --logs DIR          write each service's log to DIR/<service>.log (default: a temporary
                       directory, removed at the end unless a service failed)
   --latency-out FILE  also write every frame's latency to FILE (JSON, for the plots)

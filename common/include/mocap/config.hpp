@@ -49,9 +49,10 @@ struct Config {
   std::string input_bind;  ///< ingest's live input (PULL); empty: not listening
   double deadline_ms = 5;  ///< selector: publish this long after the cloud, answered or not
   /// Searchers and selector skip a cloud whose delay exceeds the quickest one seen lately by
-  /// more than this (the overload policy). Above deadline_ms, so that a scheduler stall of a few
-  /// milliseconds costs a late frame rather than a lost one.
-  double stale_ms = 20;
+  /// more than this (the overload policy). Above deadline_ms, a scheduler stall of a few
+  /// milliseconds costs a late frame rather than a lost one, but under overload the queues fill
+  /// further (with 20 ms, libzmq 4.3.4 asserted in the selector when peers left at the end).
+  double stale_ms = 5;
   int max_pending = 64;  ///< selector: frames waiting for candidate sets at most
   /// Clouds with more points are rejected: the distance table is points x points (2000 points:
   /// 16 MB a searcher), far above any real scene (8 subjects with ghosts: about 500).
