@@ -211,10 +211,13 @@ Pose fit_rigid(const Vec3* from, const Vec3* to, std::size_t n) {
   cf = cf / static_cast<double>(n);
   ct = ct / static_cast<double>(n);
   // Horn (1987): the rotation is the quaternion maximising q' N q, N built from the
-  // cross-covariance of the centred point sets.
+  // cross-covariance of the centred point sets. With it, an upper bound of the largest
+  // eigenvalue for dominant_eigenvector_fast: (|a|^2 + |b|^2) / 2 summed over the pairs.
   double s[3][3] = {};
+  double bound = 0;
   for (std::size_t i = 0; i < n; ++i) {
     const Vec3 a = from[i] - cf, b = to[i] - ct;
+    bound += (dot(a, a) + dot(b, b)) / 2;
     const double av[3] = {a.x, a.y, a.z}, bv[3] = {b.x, b.y, b.z};
     for (int r = 0; r < 3; ++r) {
       for (int c = 0; c < 3; ++c) s[r][c] += av[r] * bv[c];
@@ -226,11 +229,6 @@ Pose fit_rigid(const Vec3* from, const Vec3* to, std::size_t n) {
                                     sxx - syy - szz,  sxy + syx, szx + sxz, szx - sxz, sxy + syx,
                                     -sxx + syy - szz, syz + szy, sxy - syx, szx + sxz, syz + szy,
                                     -sxx - syy + szz};
-  // Upper bound of the largest eigenvalue: (|a|^2 + |b|^2) / 2 summed over the pairs.
-  double bound = 0;
-  for (std::size_t i = 0; i < n; ++i) {
-    bound += (squared_distance(from[i], cf) + squared_distance(to[i], ct)) / 2;
-  }
   std::array<double, 4> e;
   if (!dominant_eigenvector_fast(nmat, bound, e)) e = dominant_eigenvector(nmat);
   const double len = std::sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2] + e[3] * e[3]);
