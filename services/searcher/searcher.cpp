@@ -36,7 +36,7 @@ for several parts on a host with few cores; the selector does not care which pro
 )";
 
 struct Counters {
-  std::uint64_t received = 0, sent = 0, invalid = 0, dropped = 0, gaps = 0;
+  std::uint64_t received = 0, sent = 0, invalid = 0, dropped = 0, gaps = 0, update_gaps = 0;
   std::uint64_t shape_updates = 0, late_updates = 0, update_timeouts = 0, skipped_stale = 0;
   double compute_us_total = 0;
 };
@@ -131,7 +131,7 @@ int main(int argc, const char* const* argv) {
     wire::Encoder enc(net::random_id());
     wire::CloudMessage cloud;
     Counters counters;
-    net::SequenceTracker sequences;
+    net::SequenceTracker sequences, update_sequences;
     net::BurstLog invalid(kName, "invalid_cloud"), dropped(kName, "send_dropped");
     net::Poller poller({&sub, &updates});
     std::vector<zmq::message_t> backlog(256);  ///< clouds taken off the socket in one go
@@ -147,6 +147,7 @@ int main(int argc, const char* const* argv) {
         invalid.hit("shape update: " + (r.detail.empty() ? "not a ShapeUpdate" : r.detail));
         return;
       }
+      counters.update_gaps += update_sequences.seen(r.origin().sender, r.origin().sequence);
       const fb::ShapeUpdate& u = *r.envelope->body_as_ShapeUpdate();
       if (u.model_id() != model_id || u.stream() != stream) return;  // another model or run
       if (wire::read_shapes(u, model, snapshot, detail) != wire::Rejection::none) {
@@ -193,6 +194,7 @@ int main(int argc, const char* const* argv) {
           {"invalid", counters.invalid},
           {"dropped", counters.dropped},
           {"gaps", counters.gaps},
+          {"update_gaps", counters.update_gaps},
           {"shape_updates", counters.shape_updates},
           {"late_updates", counters.late_updates},
           {"skipped_stale", counters.skipped_stale},

@@ -82,6 +82,7 @@ TEST_CASE("hamner replayed through eleven-plus searcher processes is labeled as 
     CHECK(sum["received"] == frames);
     CHECK(sum["sent"] == frames);
     CHECK(sum["late_updates"] == 0);  // adapted shapes arrived before they took effect
+    CHECK(sum["update_gaps"] == 0);   // and none of them was lost
   }
   CHECK(last_event(sub, "summary")["gaps"] == 0);
 }
