@@ -5,6 +5,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cerrno>
 #include <csignal>
@@ -188,23 +189,68 @@ bool DelayTracker::stale(std::int64_t delay_ns) {
   return delay_ns - floor > limit_ns_;
 }
 
-int free_tcp_port() {
+namespace {
+
+/// Binds `port` on 127.0.0.1 (0: the kernel picks) and closes it; returns the port, or -1 when
+/// it is taken.
+int try_bind_loopback(int port) {
   const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
   if (fd < 0) throw std::runtime_error("socket() failed");
   sockaddr_in a{};
   a.sin_family = AF_INET;
   a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  a.sin_port = htons(static_cast<std::uint16_t>(port));
   socklen_t len = sizeof a;
   const bool ok = ::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof a) == 0 &&
                   ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len) == 0;
   ::close(fd);
-  if (!ok) throw std::runtime_error("cannot find a free port on loopback");
-  return ntohs(a.sin_port);
+  return ok ? ntohs(a.sin_port) : -1;
+}
+
+/// The lowest port the kernel hands out for outgoing connections (32768 by default).
+int ephemeral_low() {
+  int low = 32768, high = 60999;
+  if (FILE* f = std::fopen("/proc/sys/net/ipv4/ip_local_port_range", "r")) {
+    if (std::fscanf(f, "%d %d", &low, &high) != 2) low = 32768;
+    std::fclose(f);
+  }
+  return low;
+}
+
+}  // namespace
+
+int free_tcp_port() {
+  // A port from the kernel's ephemeral range can be taken, between this check and the service's
+  // bind, as the local port of any outgoing connection on the machine (a test running beside
+  // this one). Below that range only another explicit bind can take it, so pick there at random.
+  const int low = ephemeral_low();
+  if (low > 4096) {
+    static std::mt19937 rng(std::random_device{}() ^ static_cast<unsigned>(::getpid()));
+    std::uniform_int_distribution<int> any(std::max(1024, low - 12000), low - 1);
+    for (int attempt = 0; attempt < 200; ++attempt) {
+      const int port = try_bind_loopback(any(rng));
+      if (port > 0) return port;
+    }
+  }
+  const int port = try_bind_loopback(0);
+  if (port < 0) throw std::runtime_error("cannot find a free port on loopback");
+  return port;
 }
 
 LoopbackEndpoints LoopbackEndpoints::pick() {
-  auto any = [] { return "tcp://127.0.0.1:" + std::to_string(free_tcp_port()); };
-  return {any(), any(), any(), any()};
+  std::vector<int> taken;
+  auto any = [&] {
+    int port = free_tcp_port();
+    while (std::find(taken.begin(), taken.end(), port) != taken.end()) port = free_tcp_port();
+    taken.push_back(port);
+    return "tcp://127.0.0.1:" + std::to_string(port);
+  };
+  LoopbackEndpoints e;
+  e.clouds = any();
+  e.candidates = any();
+  e.frames = any();
+  e.updates = any();
+  return e;
 }
 
 std::vector<std::string> LoopbackEndpoints::flags() const {

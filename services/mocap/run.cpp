@@ -52,13 +52,33 @@ and ends with a summary; Ctrl-C stops everything.
 
 namespace {
 
-/// Waits for the child's {"event":"ready"} line; throws naming the program when it does not come.
-nlohmann::json wait_ready(ChildProcess& child, const std::string& what) {
+/// The last `n` lines of a text file, joined with " | " (a failed child's log, for the error).
+std::string tail_of(const std::string& path, std::size_t n) {
+  std::ifstream in(path);
+  std::vector<std::string> lines;
+  for (std::string line; std::getline(in, line);) {
+    if (!line.empty()) lines.push_back(line);
+  }
+  std::string out;
+  for (std::size_t i = lines.size() > n ? lines.size() - n : 0; i < lines.size(); ++i) {
+    out += (out.empty() ? "" : " | ") + lines[i];
+  }
+  return out;
+}
+
+/// Waits for the child's {"event":"ready"} line; throws naming the program, its exit status and
+/// the end of its log when it does not come.
+nlohmann::json wait_ready(ChildProcess& child, const std::string& what, const std::string& log) {
   for (;;) {
     auto line = child.read_line(std::chrono::milliseconds(10000));
     if (!line) {
-      throw Error(what + " did not report ready" +
-                  (child.wait(std::chrono::milliseconds(0)) ? " (it exited)" : ""));
+      // stdout closes a moment before the exit can be reaped: give it that moment.
+      const auto status = child.wait(std::chrono::milliseconds(1000));
+      const std::string tail = tail_of(log, 3);
+      throw Error(
+          what + " did not report ready" +
+          (status ? " (it exited with status " + std::to_string(*status) + ")" : " within 10 s") +
+          "; its log " + log + (tail.empty() ? " is empty" : ": " + tail));
     }
     const auto j = nlohmann::json::parse(*line, nullptr, false);
     if (j.is_object() && j.value("event", "") == "ready") return j;
@@ -124,16 +144,16 @@ nlohmann::json run_pipeline(const Args& args) {
   } else {
     std::filesystem::create_directories(logs);
   }
+  auto log_of = [&](const std::string& log_name) { return logs + "/" + log_name + ".log"; };
   auto start = [&](const std::string& program, const std::string& log_name,
                    std::vector<std::string> extra) {
-    return std::make_unique<ChildProcess>(argv_for(program, std::move(extra)),
-                                          logs + "/" + log_name + ".log");
+    return std::make_unique<ChildProcess>(argv_for(program, std::move(extra)), log_of(log_name));
   };
 
   auto selector =
       start("mocap-selector", "mocap-selector",
             {"--deadline-ms", std::to_string(deadline_ms), "--stale-ms", std::to_string(stale_ms)});
-  wait_ready(*selector, "mocap-selector");
+  wait_ready(*selector, "mocap-selector", log_of("mocap-selector"));
 
   // This process is the subscriber; the selector sends the model description when it sees the
   // subscription, so receiving it proves the link is up before any frame flows.
@@ -160,7 +180,10 @@ nlohmann::json run_pipeline(const Args& args) {
     searcher_parts.push_back(parts);
     searcher_procs.push_back(start_searcher(s));
   }
-  for (auto& s : searcher_procs) wait_ready(*s, "mocap-searcher");
+  for (std::size_t s = 0; s < searchers; ++s) {
+    wait_ready(*searcher_procs[s], "mocap-searcher",
+               log_of("mocap-searcher-" + std::to_string(s + 1)));
+  }
 
   std::vector<std::string> ingest_args = {"--wait-subscribers", std::to_string(searchers)};
   for (const char* key : {"replay", "rate", "frames", "duration"}) {
@@ -177,7 +200,7 @@ nlohmann::json run_pipeline(const Args& args) {
   }
   if (args.flag("loop")) ingest_args.push_back("--loop");
   auto ingest = start("mocap-ingest", "mocap-ingest", ingest_args);
-  wait_ready(*ingest, "mocap-ingest");
+  wait_ready(*ingest, "mocap-ingest", log_of("mocap-ingest"));
   // CPU is counted from here (start-up, e.g. loading and calibrating the model, is left out).
   auto cpu_of = [&] {
     std::vector<double> v = {ingest->cpu_seconds_now(), selector->cpu_seconds_now(), 0};

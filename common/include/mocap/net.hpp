@@ -92,7 +92,8 @@ class DelayTracker {
   int seen_ = 0;
 };
 
-/// A TCP port on 127.0.0.1 that is free now (the kernel's choice), for tests and `mocap run`.
+/// A TCP port on 127.0.0.1 that is free now, for tests and `mocap run`: a random one below the
+/// kernel's ephemeral range, so that no outgoing connection takes it before the service binds.
 int free_tcp_port();
 
 /// The four endpoints of one pipeline on free loopback ports (`mocap run`, tests), and the
