@@ -29,7 +29,11 @@ fi
 # A sanitizer report fails the test that triggered it, with a stack.
 export ASAN_OPTIONS=detect_leaks=1:abort_on_error=0:strict_string_checks=1
 export UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
-export TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1:suppressions=$PWD/.ci/tsan.supp"
+# libzmq and libsodium are not instrumented: their recv() and in-place decryption of a message,
+# handed to our thread through atomics TSan cannot see, would look like races with our first
+# read (ignore_noninstrumented_modules drops the interceptors' view of those calls; the
+# suppressions cover what is left).
+export TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1:ignore_noninstrumented_modules=1:suppressions=$PWD/.ci/tsan.supp"
 
 echo "== asan+ubsan build ($asan_dir)"
 start=$SECONDS
@@ -54,9 +58,9 @@ cmake --build "$tsan_dir" --parallel "$jobs" --target "${e2e_tests[@]}"
 echo "tsan build: $((SECONDS - start)) s"
 echo "== ctest (tsan: services and end-to-end tests)"
 pattern=$(IFS='|'; echo "^(${e2e_tests[*]})\$")
-# A ThreadSanitizer report in any process fails the job. The tests' own checks compare frames
-# with `mocap label` under deadlines; at TSan's 5-15x slowdown searchers miss them, so their
-# verdict is shown but only TSan's counts here (set MOCAP_TSAN_STRICT=1 to require both).
+# A ThreadSanitizer report in any process fails the job, and so does any test's own check. At
+# TSan's 5-15x slowdown no 5-20 ms deadline holds on two cores, so this build's tests scale their
+# deadlines, waits and rates by MOCAP_TEST_TIME_SCALE (10 here; tests/e2e/e2e.hpp).
 log="$tsan_dir/tsan-ctest.log"
 tests_ok=1
 ctest --test-dir "$tsan_dir" --output-on-failure --timeout 900 -R "$pattern" >"$log" 2>&1 ||
@@ -69,6 +73,7 @@ if [ "$reports" != 0 ]; then
   exit 1
 fi
 if [ "$tests_ok" = 0 ]; then
-  echo "tsan: the end-to-end checks failed under TSan's slowdown (no race reported); see $log"
-  [ "${MOCAP_TSAN_STRICT:-0}" = 1 ] && exit 1
+  echo "tsan: end-to-end checks failed (no race reported):"
+  grep -B2 -A12 -E "ERROR:|FAILED|Failed" "$log" | head -120
+  exit 1
 fi

@@ -27,14 +27,23 @@ foreach(src ${unit_tests})
   mocap_add_test(${name} ${src})
 endforeach()
 
-# Integration tests: real processes on loopback, started by the test from build/bin.
+# Integration tests: real processes on loopback, started by the test from build/bin. Their
+# deadlines, waits and rates are scaled by MOCAP_TEST_TIME_SCALE (e2e.hpp): ThreadSanitizer
+# slows the services 5-15x.
+if(MOCAP_TSAN)
+  set(default_scale 10)
+else()
+  set(default_scale 1)
+endif()
+set(MOCAP_TEST_TIME_SCALE ${default_scale} CACHE STRING "slowdown the end-to-end tests allow for")
 file(GLOB e2e_tests CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/e2e/test_*.cpp)
 foreach(src ${e2e_tests})
   get_filename_component(name ${src} NAME_WE)
   mocap_add_test(${name} ${src} TIMEOUT 300)
   # Many processes each, and deadlines: one at a time, so that they do not starve each other.
   set_tests_properties(${name} PROPERTIES RUN_SERIAL TRUE)
-  target_compile_definitions(${name} PRIVATE MOCAP_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}")
+  target_compile_definitions(${name} PRIVATE MOCAP_BIN_DIR="${CMAKE_RUNTIME_OUTPUT_DIRECTORY}"
+                                             MOCAP_TEST_TIME_SCALE=${MOCAP_TEST_TIME_SCALE})
   target_link_libraries(${name} PRIVATE mocap::net)
   add_dependencies(${name} mocap mocap-ingest mocap-searcher mocap-selector mocap-sub)
 endforeach()

@@ -6,6 +6,8 @@
 #include <doctest/doctest.h>
 #include <unistd.h>
 
+#include <chrono>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -24,6 +26,43 @@ using namespace mocap;
 namespace fs = std::filesystem;
 using std::chrono::milliseconds;
 using std::chrono::seconds;
+
+/// How many times slower than a Release build the services run in this build: the build's
+/// MOCAP_TEST_TIME_SCALE (10 under ThreadSanitizer, whose 5-15x slowdown no 5-20 ms deadline
+/// survives on two cores; 1 otherwise), or the environment variable of that name. The tests
+/// multiply their deadlines, waits and durations by it and divide their frame rates by it, so
+/// that the same checks hold on a slow build; a Release build runs them as written.
+inline double time_scale() {
+  static const double scale = [] {
+    const char* env = std::getenv("MOCAP_TEST_TIME_SCALE");
+    const double v = env ? std::atof(env) : double(MOCAP_TEST_TIME_SCALE);
+    return v >= 1 ? v : 1.0;
+  }();
+  return scale;
+}
+/// A deadline or other time in milliseconds, scaled, as a command-line value.
+inline std::string scaled_ms(double ms) { return std::to_string(ms * time_scale()); }
+/// A frame rate, scaled down, as a command-line value.
+inline std::string scaled_hz(double hz) { return std::to_string(hz / time_scale()); }
+/// A wait or duration, scaled.
+template <typename Rep, typename Period>
+std::chrono::milliseconds scaled(std::chrono::duration<Rep, Period> d) {
+  return std::chrono::milliseconds(static_cast<long>(
+      double(std::chrono::duration_cast<std::chrono::milliseconds>(d).count()) * time_scale()));
+}
+
+/// Socket options of the tests' own clients: the defaults, with the heartbeat timeout scaled
+/// (a process slowed 10x misses a 1 s heartbeat it would answer in time in a Release build).
+inline SocketOptions socket_options() {
+  SocketOptions o;
+  o.heartbeat_timeout_ms = static_cast<int>(o.heartbeat_timeout_ms * time_scale());
+  return o;
+}
+/// The same for a service, as flags (none in a Release build).
+inline std::vector<std::string> slow_build_flags() {
+  if (time_scale() <= 1) return {};
+  return {"--heartbeat-timeout-ms", std::to_string(socket_options().heartbeat_timeout_ms)};
+}
 
 inline std::string bin(const char* program) { return std::string(MOCAP_BIN_DIR) + "/" + program; }
 inline std::string data(const char* f) { return std::string(MOCAP_DATA_DIR) + "/" + f; }
@@ -48,6 +87,8 @@ struct Endpoints {
     std::vector<std::string> a = {bin(program), "--model", model};
     const auto flags = ep.flags();
     a.insert(a.end(), flags.begin(), flags.end());
+    const auto slow = slow_build_flags();
+    a.insert(a.end(), slow.begin(), slow.end());
     a.insert(a.end(), extra.begin(), extra.end());
     return a;
   }

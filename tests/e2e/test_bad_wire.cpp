@@ -88,10 +88,10 @@ TEST_CASE("the selector drops bad buffers and clouds, counts them, and labels th
   const std::string model_path = dir.file("synth.model.json");
   save_model(model_path, synth::model());
   Endpoints ep;
-  ChildProcess selector(
-      ep.args("mocap-selector", model_path, {"--deadline-ms", "10", "--stale-ms", "10"}));
-  REQUIRE(!event(selector, "ready", seconds(10)).is_null());
-  client::Subscriber sub(ep.frames);
+  ChildProcess selector(ep.args("mocap-selector", model_path,
+                                {"--deadline-ms", scaled_ms(10), "--stale-ms", scaled_ms(10)}));
+  REQUIRE(!event(selector, "ready", scaled(seconds(10))).is_null());
+  client::Subscriber sub(ep.frames, socket_options());
   zmq::context_t ctx(1);
   zmq::socket_t push = net::open_socket(ctx, zmq::socket_type::push, SocketOptions{});
   REQUIRE(net::connect_and_wait(ctx, push, ep.ep.candidates, seconds(5)));
@@ -100,7 +100,7 @@ TEST_CASE("the selector drops bad buffers and clouds, counts them, and labels th
   };
   Clouds clouds;
   auto next_frame = [&]() -> std::uint64_t {
-    const client::Frame* f = sub.next(milliseconds(3000));
+    const client::Frame* f = sub.next(scaled(milliseconds(3000)));
     REQUIRE(f != nullptr);
     return f->number();
   };
@@ -157,7 +157,7 @@ TEST_CASE("a searcher drops bad clouds and answers the next good one") {
   zmq::socket_t pull = net::open_socket(ctx, zmq::socket_type::pull, SocketOptions{});
   pull.bind(ep.ep.candidates);
   ChildProcess searcher(ep.args("mocap-searcher", model_path, {"--all-parts"}));
-  REQUIRE(!event(searcher, "ready", seconds(10)).is_null());
+  REQUIRE(!event(searcher, "ready", scaled(seconds(10))).is_null());
   zmq::message_t m;
   pub.set(zmq::sockopt::rcvtimeo, 5000);
   REQUIRE(pub.recv(m));  // the searcher's subscription
@@ -197,7 +197,7 @@ TEST_CASE("the ingest's live input refuses bad clouds and relays good ones") {
   const std::string model_path = dir.file("synth.model.json");
   save_model(model_path, synth::model());
   ChildProcess ingest(ep.args("mocap-ingest", model_path, {"--listen", input}));
-  REQUIRE(!event(ingest, "ready", seconds(10)).is_null());
+  REQUIRE(!event(ingest, "ready", scaled(seconds(10))).is_null());
   zmq::context_t ctx(1);
   zmq::socket_t sub = net::open_socket(ctx, zmq::socket_type::sub, SocketOptions{});
   sub.set(zmq::sockopt::subscribe, "");

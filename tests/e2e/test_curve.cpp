@@ -66,6 +66,8 @@ std::vector<std::string> args(const char* program, const net::LoopbackEndpoints&
   a.insert(a.begin(), bin(program));
   const auto flags = ep.flags();
   a.insert(a.end(), flags.begin(), flags.end());
+  const auto slow = slow_build_flags();
+  a.insert(a.end(), slow.begin(), slow.end());
   a.insert(a.end(), b.begin(), b.end());
   return a;
 }
@@ -87,10 +89,10 @@ bool logged(const std::string& path, const std::string& text, milliseconds timeo
   return false;
 }
 
-/// Frames `sub` receives within `window`.
+/// Frames `sub` receives within `window` (scaled).
 std::size_t frames_within(client::Subscriber& sub, milliseconds window) {
   std::size_t n = 0;
-  const auto end = std::chrono::steady_clock::now() + window;
+  const auto end = std::chrono::steady_clock::now() + scaled(window);
   while (std::chrono::steady_clock::now() < end) {
     if (sub.next(milliseconds(50))) ++n;
   }
@@ -125,13 +127,13 @@ TEST_CASE("a service refuses a secret key that others can read, and logs its mod
   ::chmod(keys.secret("selector").c_str(), 0644);
   const std::string log = keys.dir.file("selector.log");
   ChildProcess refused(args("mocap-selector", ep, {}, keys.flags("selector")), log);
-  CHECK(refused.wait(seconds(20)) == 1);
+  CHECK(refused.wait(scaled(seconds(20))) == 1);
   CHECK(slurp(log).find("chmod 600") != std::string::npos);
   ::chmod(keys.secret("selector").c_str(), 0600);
 
   const std::string plain_log = keys.dir.file("plain.log");
   ChildProcess plain(args("mocap-selector", ep, {}), plain_log);
-  REQUIRE(!event(plain, "ready", seconds(10)).is_null());
+  REQUIRE(!event(plain, "ready", scaled(seconds(10))).is_null());
   CHECK(plain.stop() == 0);
   CHECK(slurp(plain_log).find("event=security mode=plaintext") != std::string::npos);
   CHECK(last_event(plain, "summary")["security"] == "plaintext");
@@ -141,28 +143,31 @@ TEST_CASE("CURVE end to end: the right keys get frames; a wrong, unlisted or mis
   Keys keys;
   const auto ep = net::LoopbackEndpoints::pick();
   const std::string selector_log = keys.dir.file("selector.log");
-  ChildProcess selector(args("mocap-selector", ep, {"--deadline-ms", "200", "--stale-ms", "200"},
-                             keys.flags("selector")),
-                        selector_log);
-  REQUIRE(!event(selector, "ready", seconds(10)).is_null());
+  ChildProcess selector(
+      args("mocap-selector", ep, {"--deadline-ms", scaled_ms(200), "--stale-ms", scaled_ms(200)},
+           keys.flags("selector")),
+      selector_log);
+  REQUIRE(!event(selector, "ready", scaled(seconds(10))).is_null());
   ChildProcess searcher(args("mocap-searcher", ep, {"--all-parts"}, keys.flags("searcher")));
-  REQUIRE(!event(searcher, "ready", seconds(10)).is_null());
-  ChildProcess ingest(args("mocap-ingest", ep, {"--synth", "--loop", "--wait-subscribers", "1"},
-                           keys.flags("ingest")));
-  REQUIRE(!event(ingest, "ready", seconds(10)).is_null());
+  REQUIRE(!event(searcher, "ready", scaled(seconds(10))).is_null());
+  ChildProcess ingest(
+      args("mocap-ingest", ep,
+           {"--synth", "--loop", "--rate", scaled_hz(240), "--wait-subscribers", "1"},
+           keys.flags("ingest")));
+  REQUIRE(!event(ingest, "ready", scaled(seconds(10))).is_null());
 
-  client::Subscriber good(ep.frames, {}, keys.client("sub"));
+  client::Subscriber good(ep.frames, socket_options(), keys.client("sub"));
   std::size_t complete = 0;
-  const auto end = std::chrono::steady_clock::now() + seconds(30);
+  const auto end = std::chrono::steady_clock::now() + scaled(seconds(30));
   while (complete < 50 && std::chrono::steady_clock::now() < end) {
-    const client::Frame* f = good.next(milliseconds(200));
+    const client::Frame* f = good.next(scaled(milliseconds(200)));
     if (f && f->message.parts_missing == 0) ++complete;
   }
   CHECK(complete == 50);  // searcher and ingest got in too: the sets are there
 
-  client::Subscriber unlisted(ep.frames, {}, keys.client("intruder"));
-  client::Subscriber wrong_server(ep.frames, {}, keys.client("sub", "ingest"));
-  client::Subscriber plaintext(ep.frames);
+  client::Subscriber unlisted(ep.frames, socket_options(), keys.client("intruder"));
+  client::Subscriber wrong_server(ep.frames, socket_options(), keys.client("sub", "ingest"));
+  client::Subscriber plaintext(ep.frames, socket_options());
   CHECK(frames_within(unlisted, milliseconds(1500)) == 0);
   CHECK(frames_within(wrong_server, milliseconds(500)) == 0);
   CHECK(frames_within(plaintext, milliseconds(500)) == 0);
@@ -189,14 +194,15 @@ TEST_CASE("the live input admits only listed camera bridges") {
   Keys keys;
   const auto ep = net::LoopbackEndpoints::pick();
   const std::string input = "tcp://127.0.0.1:" + std::to_string(net::free_tcp_port());
-  ChildProcess selector(args("mocap-selector", ep, {"--deadline-ms", "20", "--stale-ms", "20"},
+  ChildProcess selector(args("mocap-selector", ep,
+                             {"--deadline-ms", scaled_ms(20), "--stale-ms", scaled_ms(20)},
                              keys.flags("selector")));
-  REQUIRE(!event(selector, "ready", seconds(10)).is_null());
+  REQUIRE(!event(selector, "ready", scaled(seconds(10))).is_null());
   const std::string ingest_log = keys.dir.file("ingest.log");
   ChildProcess ingest(args("mocap-ingest", ep, {"--listen", input}, keys.flags("ingest")),
                       ingest_log);
-  REQUIRE(!event(ingest, "ready", seconds(10)).is_null());
-  client::Subscriber frames(ep.frames, {}, keys.client("sub"));
+  REQUIRE(!event(ingest, "ready", scaled(seconds(10))).is_null());
+  client::Subscriber frames(ep.frames, socket_options(), keys.client("sub"));
 
   zmq::context_t ctx(1);
   wire::Encoder enc(net::random_id());
@@ -236,7 +242,7 @@ TEST_CASE("the live input admits only listed camera bridges") {
   bridge.connect(input);
   inject(bridge, 100);
   std::size_t got = 0;
-  const auto end = std::chrono::steady_clock::now() + seconds(10);
+  const auto end = std::chrono::steady_clock::now() + scaled(seconds(10));
   while (got < 10 && std::chrono::steady_clock::now() < end) {
     if (const client::Frame* f = frames.next(milliseconds(100))) {
       CHECK(f->number() >= 100);  // only the bridge's frames

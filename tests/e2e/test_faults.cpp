@@ -25,7 +25,7 @@ struct Pipeline {
   std::unique_ptr<ChildProcess> selector, ingest;
   std::vector<std::unique_ptr<ChildProcess>> searchers;
   std::unique_ptr<client::Subscriber> sub;
-  static constexpr const char* kDeadline = "20";
+  const std::string kDeadline = scaled_ms(20);
 
   Pipeline() {
     const std::string trial = dir.file("synth.trc");
@@ -35,7 +35,7 @@ struct Pipeline {
     REQUIRE(tool::run(8, argv, out, err) == 0);
     model = load_model(model_path);
     start_selector();
-    sub = std::make_unique<client::Subscriber>(ep.frames);
+    sub = std::make_unique<client::Subscriber>(ep.frames, socket_options());
     for (std::size_t p = 0; p < model.parts.size(); ++p) {
       searchers.push_back(nullptr);
       start_searcher(p);
@@ -55,22 +55,22 @@ struct Pipeline {
   void start_selector() {
     selector = std::make_unique<ChildProcess>(ep.args(
         "mocap-selector", model_path, {"--deadline-ms", kDeadline, "--stale-ms", kDeadline}));
-    REQUIRE(!event(*selector, "ready", seconds(10)).is_null());
+    REQUIRE(!event(*selector, "ready", scaled(seconds(10))).is_null());
   }
   void start_searcher(std::size_t p) {
     searchers[p] = std::make_unique<ChildProcess>(ep.args(
         "mocap-searcher", model_path,
         {"--part", model.parts[p].name, "--deadline-ms", kDeadline, "--stale-ms", kDeadline}));
-    REQUIRE(!event(*searchers[p], "ready", seconds(10)).is_null());
+    REQUIRE(!event(*searchers[p], "ready", scaled(seconds(10))).is_null());
   }
   void start_ingest() {
     ingest = std::make_unique<ChildProcess>(
-        ep.args("mocap-ingest", model_path, {"--synth", "--loop", "--rate", "240"}));
-    REQUIRE(!event(*ingest, "ready", seconds(10)).is_null());
+        ep.args("mocap-ingest", model_path, {"--synth", "--loop", "--rate", scaled_hz(240)}));
+    REQUIRE(!event(*ingest, "ready", scaled(seconds(10))).is_null());
   }
   /// The next frame, or fails after a second without one.
   const client::Frame& next() {
-    const client::Frame* f = sub->next(milliseconds(1000));
+    const client::Frame* f = sub->next(scaled(milliseconds(1000)));
     REQUIRE(f != nullptr);
     return *f;
   }
@@ -126,7 +126,7 @@ TEST_CASE(
   pl.settle();
   const std::size_t part = 3;
   pl.searchers[part]->signal(SIGKILL);
-  CHECK(pl.searchers[part]->wait(seconds(5)) == 128 + SIGKILL);
+  CHECK(pl.searchers[part]->wait(scaled(seconds(5))) == 128 + SIGKILL);
   check_degraded(pl, part, 60);
   pl.start_searcher(part);  // returns once the new process reports ready
   CHECK(frames_until_back(pl, part, net::now_ns()) <= 10);
@@ -169,11 +169,11 @@ TEST_CASE("restart the selector: searchers keep running, the subscriber resumes 
   pl.start_selector();
   const auto t0 = std::chrono::steady_clock::now();
   const client::Frame* f = nullptr;
-  while (!f && std::chrono::steady_clock::now() - t0 < seconds(3)) {
+  while (!f && std::chrono::steady_clock::now() - t0 < scaled(seconds(3))) {
     f = pl.sub->next(milliseconds(100));
   }
   REQUIRE(f != nullptr);
-  CHECK(std::chrono::steady_clock::now() - t0 < seconds(1));
+  CHECK(std::chrono::steady_clock::now() - t0 < scaled(seconds(1)));
   pl.settle();
   for (auto& s : pl.searchers) CHECK(s->running());
 }
@@ -195,7 +195,7 @@ TEST_CASE("restart the ingest: numbering starts again, nothing waits for the old
     }
   }
   CHECK(first_new < before);  // the new stream's numbers
-  CHECK(std::chrono::steady_clock::now() - t0 < seconds(2));
+  CHECK(std::chrono::steady_clock::now() - t0 < scaled(seconds(2)));
   pl.settle();
   pl.ingest->stop();
   CHECK(pl.selector->stop() == 0);

@@ -164,24 +164,24 @@ TEST_CASE("four hosts: labeled as on one machine, and a 2 s cable cut on a searc
     // A deadline long enough that no part is ever late on a loaded CI machine.
     auto selector =
         start("d", "mocap-selector", model_path, {"--deadline-ms", "5000", "--stale-ms", "5000"});
-    REQUIRE(!event(*selector, "ready", seconds(10)).is_null());
+    REQUIRE(!event(*selector, "ready", scaled(seconds(10))).is_null());
     const std::string recorded = dir.file("recorded.jsonl");
     auto sub = start("d", "mocap-sub", model_path,
                      {"--record", recorded, "--count", std::to_string(frames), "--quiet"});
-    REQUIRE(!event(*sub, "ready", seconds(10)).is_null());
+    REQUIRE(!event(*sub, "ready", scaled(seconds(10))).is_null());
     // The searchers skip clouds more than stale_ms late: the same long limit, so none is skipped.
     auto b = start("b", "mocap-searcher", model_path,
                    {"--part", split.b, "--deadline-ms", "5000", "--stale-ms", "5000"});
     auto c = start("c", "mocap-searcher", model_path,
                    {"--part", split.c, "--deadline-ms", "5000", "--stale-ms", "5000"});
-    REQUIRE(!event(*b, "ready", seconds(10)).is_null());
-    REQUIRE(!event(*c, "ready", seconds(10)).is_null());
-    auto ingest =
-        start("a", "mocap-ingest", model_path,
-              {"--replay", data("hamner_running.trc"), "--rate", "240", "--wait-subscribers", "2"});
-    REQUIRE(!event(*ingest, "ready", seconds(10)).is_null());
-    REQUIRE(ingest->wait(seconds(60)) == 0);
-    REQUIRE(sub->wait(seconds(60)) == 0);
+    REQUIRE(!event(*b, "ready", scaled(seconds(10))).is_null());
+    REQUIRE(!event(*c, "ready", scaled(seconds(10))).is_null());
+    auto ingest = start("a", "mocap-ingest", model_path,
+                        {"--replay", data("hamner_running.trc"), "--rate", scaled_hz(240),
+                         "--wait-subscribers", "2"});
+    REQUIRE(!event(*ingest, "ready", scaled(seconds(10))).is_null());
+    REQUIRE(ingest->wait(scaled(seconds(60))) == 0);
+    REQUIRE(sub->wait(scaled(seconds(60))) == 0);
     CHECK(selector->stop() == 0);
     CHECK(b->stop() == 0);
     CHECK(c->stop() == 0);
@@ -215,25 +215,27 @@ TEST_CASE("four hosts: labeled as on one machine, and a 2 s cable cut on a searc
   }
 
   SUBCASE("C's cable pulled for 2 s: published on the deadline, C's parts back within 1 s") {
-    const std::string deadline = "20";
-    const std::size_t rate = 240, total = rate * 8;  // 8 s of frames, the trial looped
+    const std::string deadline = scaled_ms(20);
+    // 8 s of frames, the trial looped (fewer frames a second on a slow build, same timeline).
+    const auto rate = static_cast<std::size_t>(240 / time_scale()), total = rate * 8;
+    const auto stall_ns = static_cast<std::int64_t>(200'000'000 * time_scale());
     auto selector = start("d", "mocap-selector", model_path,
                           {"--deadline-ms", deadline, "--stale-ms", deadline});
-    REQUIRE(!event(*selector, "ready", seconds(10)).is_null());
+    REQUIRE(!event(*selector, "ready", scaled(seconds(10))).is_null());
     const std::string recorded = dir.file("cut.jsonl");
     auto sub = start("d", "mocap-sub", model_path,
                      {"--record", recorded, "--count", std::to_string(total), "--quiet"});
-    REQUIRE(!event(*sub, "ready", seconds(10)).is_null());
+    REQUIRE(!event(*sub, "ready", scaled(seconds(10))).is_null());
     auto b = start("b", "mocap-searcher", model_path,
                    {"--part", split.b, "--deadline-ms", deadline, "--stale-ms", deadline});
     auto c = start("c", "mocap-searcher", model_path,
                    {"--part", split.c, "--deadline-ms", deadline, "--stale-ms", deadline});
-    REQUIRE(!event(*b, "ready", seconds(10)).is_null());
-    REQUIRE(!event(*c, "ready", seconds(10)).is_null());
+    REQUIRE(!event(*b, "ready", scaled(seconds(10))).is_null());
+    REQUIRE(!event(*c, "ready", scaled(seconds(10))).is_null());
     auto ingest = start("a", "mocap-ingest", model_path,
                         {"--replay", data("hamner_running.trc"), "--rate", std::to_string(rate),
                          "--loop", "--frames", std::to_string(total), "--wait-subscribers", "2"});
-    REQUIRE(!event(*ingest, "ready", seconds(10)).is_null());
+    REQUIRE(!event(*ingest, "ready", scaled(seconds(10))).is_null());
     // The experiment's timeline (not synchronisation): cut 2.5 s in, for 2 s.
     const auto t0 = std::chrono::steady_clock::now();
     std::this_thread::sleep_until(t0 + milliseconds(2500));
@@ -243,8 +245,8 @@ TEST_CASE("four hosts: labeled as on one machine, and a 2 s cable cut on a searc
     Lab::cable("c", true);
     const std::int64_t up_ns = net::now_ns();
 
-    REQUIRE(ingest->wait(seconds(60)) == 0);
-    const auto sub_status = sub->wait(seconds(30));
+    REQUIRE(ingest->wait(scaled(seconds(60))) == 0);
+    const auto sub_status = sub->wait(scaled(seconds(30)));
     CHECK(selector->stop() == 0);
     CHECK(b->stop() == 0);
     CHECK(c->stop() == 0);
@@ -282,7 +284,7 @@ TEST_CASE("four hosts: labeled as on one machine, and a 2 s cable cut on a searc
       if (capture > down_ns + 200'000'000 && capture < up_ns) {
         ++in_cut;
         c_missing_in_cut += c_answered(f) == 0 && f["parts_missing"] >= split.parts - split.first_c;
-        late_in_cut += publish - capture > 200'000'000;  // deadline 20 ms; 200 ms is a stall
+        late_in_cut += publish - capture > stall_ns;  // deadline 20 ms; 200 ms is a stall
       }
       if (capture > up_ns && back_ns == 0 && c_answered(f) == split.parts - split.first_c) {
         back_ns = capture;

@@ -23,9 +23,9 @@ std::uint64_t count(const nlohmann::json& summary, const char* key) {
 
 TEST_CASE("overload for 30 s: latency bounded, every skipped frame counted, memory flat") {
   // 11 searcher processes at 6000 Hz: about three times what 2 cores label.
-  ChildProcess run(
-      {bin("mocap"), "run", "--rate", "6000", "--duration", "30", "--loop", "--json", "--quiet"});
-  REQUIRE(run.wait(seconds(180)) == 0);
+  ChildProcess run({bin("mocap"), "run", "--rate", scaled_hz(6000), "--deadline-ms", scaled_ms(5),
+                    "--stale-ms", scaled_ms(5), "--duration", "30", "--loop", "--json", "--quiet"});
+  REQUIRE(run.wait(scaled(seconds(180))) == 0);
   REQUIRE(!run.lines().empty());
   const auto s = nlohmann::json::parse(run.lines().back());
   const nlohmann::json& ingest = s["processes"].front();
@@ -57,8 +57,8 @@ TEST_CASE("overload for 30 s: latency bounded, every skipped frame counted, memo
   CHECK(count(s, "frames_received") + count(s, "subscriber_gaps") >= published);
 
   // Bounded latency: a queue growing for 30 s at 6000 Hz would put seconds here.
-  CHECK(s["latency_us_p99"].get<double>() < 100e3);
-  CHECK(s["latency_us_max"].get<double>() < 500e3);
+  CHECK(s["latency_us_p99"].get<double>() < 100e3 * time_scale());
+  CHECK(s["latency_us_max"].get<double>() < 500e3 * time_scale());
 
   // Memory from 10 s (queues full, buffers warm) to the end: flat within a few MB.
   const nlohmann::json& warm = s["rss_warm"];

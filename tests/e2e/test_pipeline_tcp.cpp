@@ -35,27 +35,27 @@ TEST_CASE("hamner replayed through eleven-plus searcher processes is labeled as 
   // A deadline long enough that no part is ever late on a loaded CI machine.
   ChildProcess selector(
       ep.args("mocap-selector", model_path, {"--deadline-ms", "5000", "--stale-ms", "5000"}));
-  REQUIRE(!event(selector, "ready", seconds(10)).is_null());
+  REQUIRE(!event(selector, "ready", scaled(seconds(10))).is_null());
   const std::string recorded = dir.file("recorded.jsonl");
   ChildProcess sub(ep.args("mocap-sub", model_path,
                            {"--record", recorded, "--count", std::to_string(frames), "--quiet"}));
-  REQUIRE(!event(sub, "ready", seconds(10)).is_null());
+  REQUIRE(!event(sub, "ready", scaled(seconds(10))).is_null());
   std::vector<std::unique_ptr<ChildProcess>> searchers;
   for (const auto& part : model.parts) {
     searchers.push_back(std::make_unique<ChildProcess>(
         ep.args("mocap-searcher", model_path,
                 {"--part", part.name, "--deadline-ms", "5000", "--stale-ms", "5000"})));
   }
-  for (auto& s : searchers) REQUIRE(!event(*s, "ready", seconds(10)).is_null());
+  for (auto& s : searchers) REQUIRE(!event(*s, "ready", scaled(seconds(10))).is_null());
   // The searchers subscribe to the clouds (the selector gets them pushed); the subscriber to
   // the selector, which has been up since before it started.
   ChildProcess ingest(ep.args("mocap-ingest", model_path,
-                              {"--replay", data("hamner_running.trc"), "--rate", "240",
+                              {"--replay", data("hamner_running.trc"), "--rate", scaled_hz(240),
                                "--wait-subscribers", std::to_string(searchers.size())}));
-  REQUIRE(!event(ingest, "ready", seconds(10)).is_null());
+  REQUIRE(!event(ingest, "ready", scaled(seconds(10))).is_null());
 
-  REQUIRE(ingest.wait(seconds(60)) == 0);
-  REQUIRE(sub.wait(seconds(60)) == 0);
+  REQUIRE(ingest.wait(scaled(seconds(60))) == 0);
+  REQUIRE(sub.wait(scaled(seconds(60))) == 0);
   CHECK(selector.stop() == 0);
   for (auto& s : searchers) CHECK(s->stop() == 0);
 
@@ -99,26 +99,27 @@ TEST_CASE("late joiners: searchers after the ingest, the subscriber before the s
   }
   const Model model = load_model(model_path);
   const Endpoints ep;
-  ChildProcess ingest(ep.args("mocap-ingest", model_path, {"--synth", "--loop", "--rate", "240"}));
-  REQUIRE(!event(ingest, "ready", seconds(10)).is_null());
-  client::Subscriber sub(ep.frames);
+  ChildProcess ingest(
+      ep.args("mocap-ingest", model_path, {"--synth", "--loop", "--rate", scaled_hz(240)}));
+  REQUIRE(!event(ingest, "ready", scaled(seconds(10))).is_null());
+  client::Subscriber sub(ep.frames, socket_options());
   std::vector<std::unique_ptr<ChildProcess>> searchers;
   for (const char* parts : {"head,torso,pelvis,r_upper_arm,r_forearm,l_upper_arm",
                             "l_forearm,r_thigh,r_shank,l_thigh,l_shank"}) {
     searchers.push_back(std::make_unique<ChildProcess>(
         ep.args("mocap-searcher", model_path,
-                {"--part", parts, "--deadline-ms", "200", "--stale-ms", "200"})));
+                {"--part", parts, "--deadline-ms", scaled_ms(200), "--stale-ms", scaled_ms(200)})));
   }
-  for (auto& s : searchers) REQUIRE(!event(*s, "ready", seconds(10)).is_null());
-  ChildProcess selector(
-      ep.args("mocap-selector", model_path, {"--deadline-ms", "200", "--stale-ms", "200"}));
-  REQUIRE(!event(selector, "ready", seconds(10)).is_null());
+  for (auto& s : searchers) REQUIRE(!event(*s, "ready", scaled(seconds(10))).is_null());
+  ChildProcess selector(ep.args("mocap-selector", model_path,
+                                {"--deadline-ms", scaled_ms(200), "--stale-ms", scaled_ms(200)}));
+  REQUIRE(!event(selector, "ready", scaled(seconds(10))).is_null());
 
   // Frames flow once everyone has joined; they must become complete and stay in order.
   std::size_t complete_in_a_row = 0;
   std::uint64_t last = 0;
   bool have_last = false;
-  const auto end = std::chrono::steady_clock::now() + seconds(30);
+  const auto end = std::chrono::steady_clock::now() + scaled(seconds(30));
   while (complete_in_a_row < 100 && std::chrono::steady_clock::now() < end) {
     const client::Frame* f = sub.next(milliseconds(500));
     if (!f) continue;
@@ -136,9 +137,10 @@ TEST_CASE("late joiners: searchers after the ingest, the subscriber before the s
 
 TEST_CASE("mocap run: the one-command pipeline on the built-in subject, lossless and accurate") {
   const std::string mocap = bin("mocap");
-  ChildProcess run({mocap, "run", "--frames", "480", "--searchers", "3", "--deadline-ms", "2000",
-                    "--stale-ms", "2000", "--json", "--quiet"});
-  REQUIRE(run.wait(seconds(120)) == 0);
+  ChildProcess run({mocap, "run", "--frames", "480", "--rate", scaled_hz(240), "--searchers", "3",
+                    "--deadline-ms", scaled_ms(2000), "--stale-ms", scaled_ms(2000), "--json",
+                    "--quiet"});
+  REQUIRE(run.wait(scaled(seconds(120))) == 0);
   REQUIRE(!run.lines().empty());
   const auto s = nlohmann::json::parse(run.lines().back());
   CHECK(s["frames_offered"] == 480);
@@ -168,14 +170,14 @@ TEST_CASE("Ctrl-C on mocap run stops every child and leaves no process behind") 
   ChildProcess run({bin("mocap"), "run", "--loop", "--duration", "600", "--quiet"});
   // Ready once the ingest (the last child started) is there: selector, searchers, ingest.
   std::vector<int> children;
-  const auto end = std::chrono::steady_clock::now() + seconds(30);
+  const auto end = std::chrono::steady_clock::now() + scaled(seconds(30));
   while (children.size() < 13 && std::chrono::steady_clock::now() < end) {
     children = children_of(run.pid());
     if (children.size() < 13) ::usleep(20000);  // polling /proc, not synchronising
   }
   REQUIRE(children.size() == 13);  // selector, 11 searchers, ingest
   run.signal(SIGINT);
-  const auto status = run.wait(seconds(30));
+  const auto status = run.wait(scaled(seconds(30)));
   REQUIRE(status.has_value());
   CHECK(*status == 130);
   for (int pid : children) {

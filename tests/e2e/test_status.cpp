@@ -29,6 +29,8 @@ std::vector<std::string> args(const char* program, const net::LoopbackEndpoints&
   std::vector<std::string> a = {bin(program), "--metrics-bind", "127.0.0.1:0"};
   const auto flags = ep.flags();
   a.insert(a.end(), flags.begin(), flags.end());
+  const auto slow = slow_build_flags();
+  a.insert(a.end(), slow.begin(), slow.end());
   a.insert(a.end(), extra.begin(), extra.end());
   return a;
 }
@@ -45,18 +47,21 @@ nlohmann::json status(const std::vector<std::string>& endpoints, int& rc) {
 
 TEST_CASE("metrics endpoints and mocap status: every service's counters, a dead one reported") {
   const auto ep = net::LoopbackEndpoints::pick();
-  ChildProcess selector(args("mocap-selector", ep, {"--deadline-ms", "200", "--stale-ms", "200"}));
-  const auto sel_ready = event(selector, "ready", seconds(10));
+  ChildProcess selector(
+      args("mocap-selector", ep, {"--deadline-ms", scaled_ms(200), "--stale-ms", scaled_ms(200)}));
+  const auto sel_ready = event(selector, "ready", scaled(seconds(10)));
   REQUIRE(!sel_ready.is_null());
   ChildProcess searcher(args("mocap-searcher", ep, {"--all-parts"}));
-  const auto srch_ready = event(searcher, "ready", seconds(10));
+  const auto srch_ready = event(searcher, "ready", scaled(seconds(10)));
   REQUIRE(!srch_ready.is_null());
-  ChildProcess ingest(args("mocap-ingest", ep, {"--synth", "--loop", "--wait-subscribers", "1"}));
-  const auto ing_ready = event(ingest, "ready", seconds(10));
+  ChildProcess ingest(
+      args("mocap-ingest", ep,
+           {"--synth", "--loop", "--rate", scaled_hz(240), "--wait-subscribers", "1"}));
+  const auto ing_ready = event(ingest, "ready", scaled(seconds(10)));
   REQUIRE(!ing_ready.is_null());
-  client::Subscriber sub(ep.frames);
+  client::Subscriber sub(ep.frames, socket_options());
   std::size_t frames = 0;
-  const auto end = std::chrono::steady_clock::now() + seconds(30);
+  const auto end = std::chrono::steady_clock::now() + scaled(seconds(30));
   while (frames < 100 && std::chrono::steady_clock::now() < end)
     frames += sub.next(milliseconds(200)) ? 1 : 0;
   REQUIRE(frames == 100);
