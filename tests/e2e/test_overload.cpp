@@ -49,7 +49,9 @@ TEST_CASE("overload for 30 s: latency bounded, every skipped frame counted, memo
   CHECK(offered == published + count(selector, "skipped_stale") + count(selector, "late_clouds") +
                        count(ingest, "selector_dropped"));
   // The sets of skipped frames are dropped as they come, not kept waiting for their cloud.
-  // (Some still wait as orphans, 1-5 % of the frames offered; counted, not yet explained.)
+  // (Some are dropped as orphans instead, 1-5 % of the frames offered: their sets came before
+  // their cloud, which queues behind the searchers' sets on the selector's PULL socket, and the
+  // pending window overflowed first; README "Reliability".)
   CHECK(count(selector, "skipped_sets") > 0);
   // The subscriber saw every published frame, or counted the gap (gaps count every message of
   // the frames socket the PUB dropped, the once-a-second model descriptions too).
