@@ -145,7 +145,7 @@ TEST_CASE("SIGSTOP a searcher: the same, and its queue stays bounded") {
   pl.settle();
   const std::size_t part = 0;
   pl.searchers[part]->signal(SIGSTOP);
-  check_degraded(pl, part, 240);  // a second of frames queue up for the frozen process
+  check_degraded(pl, part, 480);  // two seconds of frames queue up for the frozen process
   const std::int64_t resumed = net::now_ns();
   pl.searchers[part]->signal(SIGCONT);
   // What queued while it was frozen is stale: skipped by policy, so it answers current frames at
