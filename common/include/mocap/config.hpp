@@ -13,7 +13,7 @@ namespace mocap {
 struct SocketOptions {
   int sndhwm = 1000;  ///< messages queued per peer before sends drop (PUB) or fail (PUSH)
   int rcvhwm = 1000;
-  int linger_ms = 200;  ///< how long close waits for queued messages on shutdown
+  int linger_ms = 200;        ///< how long close waits for queued messages on shutdown
   int reconnect_ivl_ms = 10;  ///< doubled per failed attempt, up to reconnect_ivl_max_ms
   int reconnect_ivl_max_ms = 1000;
   int tcp_keepalive = 1;  ///< detect a dead peer on a silent link
