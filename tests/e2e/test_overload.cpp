@@ -62,12 +62,15 @@ TEST_CASE("overload for 30 s: latency bounded, every skipped frame counted, memo
   CHECK(s["latency_us_p99"].get<double>() < 100e3 * time_scale());
   CHECK(s["latency_us_max"].get<double>() < 500e3 * time_scale());
 
-  // Memory from 10 s (queues full, buffers warm) to the end: flat within a few MB.
+  // Memory from 10 s (queues full, buffers warm) to the end: flat within a few MB. Under TSan
+  // RSS also holds its shadow memory, which grows with every address first touched (4.7 MB
+  // seen on a selector of 88 MB), so a slow build gets more room; the Release build checks 4 MB.
+  const long slack_kb = time_scale() > 1 ? 16384 : 4096;
   const nlohmann::json& warm = s["rss_warm"];
   const nlohmann::json& end = s["rss_end"];
   REQUIRE(warm.is_object());
   for (const char* key : {"ingest_kb", "selector_kb", "largest_searcher_kb"}) {
     CAPTURE(key);
-    CHECK(end[key].get<long>() - warm[key].get<long>() < 4096);
+    CHECK(end[key].get<long>() - warm[key].get<long>() < slack_kb);
   }
 }
