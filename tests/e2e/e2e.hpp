@@ -58,10 +58,15 @@ inline SocketOptions socket_options() {
   o.heartbeat_timeout_ms = static_cast<int>(o.heartbeat_timeout_ms * time_scale());
   return o;
 }
-/// The same for a service, as flags (none in a Release build).
-inline std::vector<std::string> slow_build_flags() {
-  if (time_scale() <= 1) return {};
-  return {"--heartbeat-timeout-ms", std::to_string(socket_options().heartbeat_timeout_ms)};
+/// The flags every service of a pipeline gets: its endpoints, and on a slow build the scaled
+/// heartbeat timeout of socket_options().
+inline std::vector<std::string> service_flags(const net::LoopbackEndpoints& ep) {
+  std::vector<std::string> flags = ep.flags();
+  if (time_scale() > 1) {
+    flags.push_back("--heartbeat-timeout-ms");
+    flags.push_back(std::to_string(socket_options().heartbeat_timeout_ms));
+  }
+  return flags;
 }
 
 inline std::string bin(const char* program) { return std::string(MOCAP_BIN_DIR) + "/" + program; }
@@ -85,10 +90,8 @@ struct Endpoints {
   std::vector<std::string> args(const char* program, const std::string& model,
                                 std::vector<std::string> extra) const {
     std::vector<std::string> a = {bin(program), "--model", model};
-    const auto flags = ep.flags();
+    const auto flags = service_flags(ep);
     a.insert(a.end(), flags.begin(), flags.end());
-    const auto slow = slow_build_flags();
-    a.insert(a.end(), slow.begin(), slow.end());
     a.insert(a.end(), extra.begin(), extra.end());
     return a;
   }

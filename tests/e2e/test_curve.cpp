@@ -64,10 +64,8 @@ struct Keys {
 std::vector<std::string> args(const char* program, const net::LoopbackEndpoints& ep,
                               std::vector<std::string> a, const std::vector<std::string>& b = {}) {
   a.insert(a.begin(), bin(program));
-  const auto flags = ep.flags();
+  const auto flags = service_flags(ep);
   a.insert(a.end(), flags.begin(), flags.end());
-  const auto slow = slow_build_flags();
-  a.insert(a.end(), slow.begin(), slow.end());
   a.insert(a.end(), b.begin(), b.end());
   return a;
 }

@@ -27,10 +27,8 @@ namespace {
 std::vector<std::string> args(const char* program, const net::LoopbackEndpoints& ep,
                               std::vector<std::string> extra) {
   std::vector<std::string> a = {bin(program), "--metrics-bind", "127.0.0.1:0"};
-  const auto flags = ep.flags();
+  const auto flags = service_flags(ep);
   a.insert(a.end(), flags.begin(), flags.end());
-  const auto slow = slow_build_flags();
-  a.insert(a.end(), slow.begin(), slow.end());
   a.insert(a.end(), extra.begin(), extra.end());
   return a;
 }
