@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # Installs the Debian 12 packages the project builds with, when any is missing.
 set -euo pipefail
+# git: the format check lists the tracked sources; iproute2: the multi-host test's `ip netns`
+# (a minimal Debian 12, such as a container image, has neither).
 packages=(build-essential cmake ninja-build pkg-config libzmq3-dev cppzmq-dev libflatbuffers-dev
   flatbuffers-compiler nlohmann-json3-dev doctest-dev libbenchmark-dev clang-format
-  libsystemd-dev systemd shellcheck python3 python3-yaml)
+  libsystemd-dev systemd shellcheck python3 python3-yaml git iproute2)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
@@ -12,5 +14,5 @@ if [ ${#missing[@]} -gt 0 ]; then
   echo "installing: ${missing[*]}"
   export DEBIAN_FRONTEND=noninteractive
   apt-get update -qq
-  apt-get install -y -qq --no-install-recommends "${missing[@]}"
+  apt-get install -y -qq -o Dpkg::Use-Pty=0 --no-install-recommends "${missing[@]}"
 fi

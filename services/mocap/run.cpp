@@ -369,6 +369,8 @@ nlohmann::json run_pipeline(const Args& args) {
       {"frames_published", selector_summary.value("published", std::uint64_t{0})},
       {"frames_received", received},
       {"frames_lost", offered > received ? offered - received : 0},
+      {"frames_skipped_stale", selector_summary.value("skipped_stale", std::uint64_t{0})},
+      {"stale_ms", stale_ms},
       {"frames_complete", selector_summary.value("complete", std::uint64_t{0})},
       {"frames_partial", selector_summary.value("partial", std::uint64_t{0})},
       {"frames_scored", labeled_frames_with_truth},
@@ -427,16 +429,23 @@ int run_command(const Args& args, std::ostream& out) {
   if (args.flag("json")) {
     out << s.dump() << "\n";
   } else {
-    char line[512];
+    // Why frames were lost, when the selector skipped them: a stall made them too old to use.
+    char why[128] = "";
+    const auto stale = s["frames_skipped_stale"].get<std::uint64_t>();
+    if (stale > 0) {
+      std::snprintf(why, sizeof why, ", %llu of them skipped by the selector as older than %g ms",
+                    static_cast<unsigned long long>(stale), s["stale_ms"].get<double>());
+    }
+    char line[640];
     std::snprintf(line, sizeof line,
-                  "frames offered %llu, published %llu, received %llu, lost %llu (complete %llu, "
-                  "partial %llu)\n"
+                  "frames offered %llu, published %llu, received %llu, lost %llu%s (complete "
+                  "%llu, partial %llu)\n"
                   "accuracy %.4f  wrong_rate %.5f  (%llu visible markers scored)\n"
                   "latency capture -> subscriber: p50 %.0f us  p99 %.0f us  max %.0f us\n",
                   static_cast<unsigned long long>(s["frames_offered"].get<std::uint64_t>()),
                   static_cast<unsigned long long>(s["frames_published"].get<std::uint64_t>()),
                   static_cast<unsigned long long>(s["frames_received"].get<std::uint64_t>()),
-                  static_cast<unsigned long long>(s["frames_lost"].get<std::uint64_t>()),
+                  static_cast<unsigned long long>(s["frames_lost"].get<std::uint64_t>()), why,
                   static_cast<unsigned long long>(s["frames_complete"].get<std::uint64_t>()),
                   static_cast<unsigned long long>(s["frames_partial"].get<std::uint64_t>()),
                   s["accuracy"].get<double>(), s["wrong_rate"].get<double>(),

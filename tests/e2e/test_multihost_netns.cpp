@@ -49,8 +49,11 @@ bool can_make_namespaces() {
   const std::string probe = std::string(kPrefix) + "probe";
   sh(std::string(kIp) + " netns del " + probe);
   if (sh(std::string(kIp) + " netns add " + probe) != 0) return false;
+  // Entering one needs a private mount of "/" (in a bare chroot "/" is no mount point, and this
+  // fails where the add did not).
+  const bool usable = sh(std::string(kIp) + " -n " + probe + " link show lo") == 0;
   sh(std::string(kIp) + " netns del " + probe);
-  return true;
+  return usable;
 }
 
 /// Four hosts and a switch. Removes leftovers of an earlier run with the same names first, and
