@@ -8,13 +8,18 @@ set -euo pipefail
 duration=${1:-600}
 bin=${2:-build/bin}
 for mode in ${MOCAP_SOAK_MODES:-kill stop}; do
-  echo "== soak: ${duration} s at 240 Hz, a searcher ${mode}ed every 20 s for 1 s"
+  case $mode in
+    kill) what="killed (SIGKILL) and restarted" ;;
+    *) what="frozen (SIGSTOP) and resumed" ;;
+  esac
+  echo "== soak: ${duration} s at 240 Hz, a searcher ${what} every 20 s, down for 1 s"
   "$bin/mocap" run --duration "$duration" --rate 240 --loop --fault-every 20 --fault-ms 1000 \
     --fault-mode "$mode" --quiet --json |
     python3 -c '
 import json, sys
 d = json.load(sys.stdin)
 keys = ["frames_offered", "frames_published", "frames_complete", "frames_partial", "frames_lost",
+        "frames_skipped_stale",
         "faults_injected", "accuracy", "wrong_rate", "latency_us_p50", "latency_us_p99",
         "latency_us_max", "rss_start", "rss_end"]
 print(json.dumps({k: d[k] for k in keys}, indent=1))
