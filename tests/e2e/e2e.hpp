@@ -70,6 +70,17 @@ inline std::vector<std::string> service_flags(const net::LoopbackEndpoints& ep) 
 }
 
 inline std::string bin(const char* program) { return std::string(MOCAP_BIN_DIR) + "/" + program; }
+
+/// A service's command line: the program, `lead`, service_flags(ep), then `tail`.
+inline std::vector<std::string> service_args(const char* program, const net::LoopbackEndpoints& ep,
+                                             std::vector<std::string> lead,
+                                             const std::vector<std::string>& tail = {}) {
+  lead.insert(lead.begin(), bin(program));
+  const auto flags = service_flags(ep);
+  lead.insert(lead.end(), flags.begin(), flags.end());
+  lead.insert(lead.end(), tail.begin(), tail.end());
+  return lead;
+}
 inline std::string data(const char* f) { return std::string(MOCAP_DATA_DIR) + "/" + f; }
 
 struct TempDir {
@@ -88,12 +99,8 @@ struct Endpoints {
   std::string frames = ep.frames;
 
   std::vector<std::string> args(const char* program, const std::string& model,
-                                std::vector<std::string> extra) const {
-    std::vector<std::string> a = {bin(program), "--model", model};
-    const auto flags = service_flags(ep);
-    a.insert(a.end(), flags.begin(), flags.end());
-    a.insert(a.end(), extra.begin(), extra.end());
-    return a;
+                                const std::vector<std::string>& extra) const {
+    return service_args(program, ep, {"--model", model}, extra);
   }
 };
 

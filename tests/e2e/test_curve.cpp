@@ -61,15 +61,6 @@ struct Keys {
   }
 };
 
-std::vector<std::string> args(const char* program, const net::LoopbackEndpoints& ep,
-                              std::vector<std::string> a, const std::vector<std::string>& b = {}) {
-  a.insert(a.begin(), bin(program));
-  const auto flags = service_flags(ep);
-  a.insert(a.end(), flags.begin(), flags.end());
-  a.insert(a.end(), b.begin(), b.end());
-  return a;
-}
-
 std::string slurp(const std::string& path) {
   std::ifstream in(path);
   std::stringstream s;
@@ -124,13 +115,13 @@ TEST_CASE("a service refuses a secret key that others can read, and logs its mod
   const auto ep = net::LoopbackEndpoints::pick();
   ::chmod(keys.secret("selector").c_str(), 0644);
   const std::string log = keys.dir.file("selector.log");
-  ChildProcess refused(args("mocap-selector", ep, {}, keys.flags("selector")), log);
+  ChildProcess refused(service_args("mocap-selector", ep, {}, keys.flags("selector")), log);
   CHECK(refused.wait(scaled(seconds(20))) == 1);
   CHECK(slurp(log).find("chmod 600") != std::string::npos);
   ::chmod(keys.secret("selector").c_str(), 0600);
 
   const std::string plain_log = keys.dir.file("plain.log");
-  ChildProcess plain(args("mocap-selector", ep, {}), plain_log);
+  ChildProcess plain(service_args("mocap-selector", ep, {}), plain_log);
   REQUIRE(!event(plain, "ready", scaled(seconds(10))).is_null());
   CHECK(plain.stop() == 0);
   CHECK(slurp(plain_log).find("event=security mode=plaintext") != std::string::npos);
@@ -142,16 +133,18 @@ TEST_CASE("CURVE end to end: the right keys get frames; a wrong, unlisted or mis
   const auto ep = net::LoopbackEndpoints::pick();
   const std::string selector_log = keys.dir.file("selector.log");
   ChildProcess selector(
-      args("mocap-selector", ep, {"--deadline-ms", scaled_ms(200), "--stale-ms", scaled_ms(200)},
-           keys.flags("selector")),
+      service_args("mocap-selector", ep,
+                   {"--deadline-ms", scaled_ms(200), "--stale-ms", scaled_ms(200)},
+                   keys.flags("selector")),
       selector_log);
   REQUIRE(!event(selector, "ready", scaled(seconds(10))).is_null());
-  ChildProcess searcher(args("mocap-searcher", ep, {"--all-parts"}, keys.flags("searcher")));
+  ChildProcess searcher(
+      service_args("mocap-searcher", ep, {"--all-parts"}, keys.flags("searcher")));
   REQUIRE(!event(searcher, "ready", scaled(seconds(10))).is_null());
   ChildProcess ingest(
-      args("mocap-ingest", ep,
-           {"--synth", "--loop", "--rate", scaled_hz(240), "--wait-subscribers", "1"},
-           keys.flags("ingest")));
+      service_args("mocap-ingest", ep,
+                   {"--synth", "--loop", "--rate", scaled_hz(240), "--wait-subscribers", "1"},
+                   keys.flags("ingest")));
   REQUIRE(!event(ingest, "ready", scaled(seconds(10))).is_null());
 
   client::Subscriber good(ep.frames, socket_options(), keys.client("sub"));
@@ -192,12 +185,12 @@ TEST_CASE("the live input admits only listed camera bridges") {
   Keys keys;
   const auto ep = net::LoopbackEndpoints::pick();
   const std::string input = "tcp://127.0.0.1:" + std::to_string(net::free_tcp_port());
-  ChildProcess selector(args("mocap-selector", ep,
-                             {"--deadline-ms", scaled_ms(20), "--stale-ms", scaled_ms(20)},
-                             keys.flags("selector")));
+  ChildProcess selector(service_args("mocap-selector", ep,
+                                     {"--deadline-ms", scaled_ms(20), "--stale-ms", scaled_ms(20)},
+                                     keys.flags("selector")));
   REQUIRE(!event(selector, "ready", scaled(seconds(10))).is_null());
   const std::string ingest_log = keys.dir.file("ingest.log");
-  ChildProcess ingest(args("mocap-ingest", ep, {"--listen", input}, keys.flags("ingest")),
+  ChildProcess ingest(service_args("mocap-ingest", ep, {"--listen", input}, keys.flags("ingest")),
                       ingest_log);
   REQUIRE(!event(ingest, "ready", scaled(seconds(10))).is_null());
   client::Subscriber frames(ep.frames, socket_options(), keys.client("sub"));

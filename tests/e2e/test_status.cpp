@@ -25,12 +25,8 @@ using namespace e2e;
 namespace {
 
 std::vector<std::string> args(const char* program, const net::LoopbackEndpoints& ep,
-                              std::vector<std::string> extra) {
-  std::vector<std::string> a = {bin(program), "--metrics-bind", "127.0.0.1:0"};
-  const auto flags = service_flags(ep);
-  a.insert(a.end(), flags.begin(), flags.end());
-  a.insert(a.end(), extra.begin(), extra.end());
-  return a;
+                              const std::vector<std::string>& extra) {
+  return service_args(program, ep, {"--metrics-bind", "127.0.0.1:0"}, extra);
 }
 
 nlohmann::json status(const std::vector<std::string>& endpoints, int& rc) {
