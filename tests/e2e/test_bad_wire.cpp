@@ -88,8 +88,11 @@ TEST_CASE("the selector drops bad buffers and clouds, counts them, and labels th
   const std::string model_path = dir.file("synth.model.json");
   save_model(model_path, synth::model());
   Endpoints ep;
+  // The overload policy is not under test here (test_overload is): with a 10 ms staleness limit
+  // the 10,000-point cloud, which takes milliseconds to encode and send in a sanitizer build on a
+  // busy machine, was sometimes skipped as stale before it could be refused as too large.
   ChildProcess selector(ep.args("mocap-selector", model_path,
-                                {"--deadline-ms", scaled_ms(10), "--stale-ms", scaled_ms(10)}));
+                                {"--deadline-ms", scaled_ms(10), "--stale-ms", scaled_ms(5000)}));
   REQUIRE(!event(selector, "ready", scaled(seconds(10))).is_null());
   client::Subscriber sub(ep.frames, socket_options());
   zmq::context_t ctx(1);
@@ -156,7 +159,9 @@ TEST_CASE("a searcher drops bad clouds and answers the next good one") {
   pub.bind(ep.ep.clouds);
   zmq::socket_t pull = net::open_socket(ctx, zmq::socket_type::pull, SocketOptions{});
   pull.bind(ep.ep.candidates);
-  ChildProcess searcher(ep.args("mocap-searcher", model_path, {"--all-parts"}));
+  // As above: no cloud may be skipped as stale (the default 5 ms) behind the 10,000-point one.
+  ChildProcess searcher(
+      ep.args("mocap-searcher", model_path, {"--all-parts", "--stale-ms", scaled_ms(5000)}));
   REQUIRE(!event(searcher, "ready", scaled(seconds(10))).is_null());
   zmq::message_t m;
   pub.set(zmq::sockopt::rcvtimeo, 5000);
