@@ -637,9 +637,15 @@ void refine_permutations(const Model& model, const std::vector<const CandidateSe
     // Only a candidate whose points all stayed with this part can be permuted safely.
     if (out.parts[p].observed != current.observed) continue;
     std::size_t best = uz(chosen);
-    double best_value = current.score - final_link_penalty(model, out, p, current);
+    // The chosen candidate's value is needed only when it has a permutation (most have none).
+    double best_value = 0;
+    bool valued = false;
     for (std::size_t j = 0; j < set.size(); ++j) {
       if (j == uz(chosen) || !same_points(set[j], current)) continue;
+      if (!valued) {
+        best_value = current.score - final_link_penalty(model, out, p, current);
+        valued = true;
+      }
       const double value = set[j].score - final_link_penalty(model, out, p, set[j]);
       if (value > best_value) {
         best_value = value;
