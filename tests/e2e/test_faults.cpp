@@ -25,7 +25,11 @@ struct Pipeline {
   std::unique_ptr<ChildProcess> selector, ingest;
   std::vector<std::unique_ptr<ChildProcess>> searchers;
   std::unique_ptr<client::Subscriber> sub;
-  const std::string kDeadline = scaled_ms(20);
+  // Deadline and staleness limit: long enough that a stall of the whole machine (tens of ms
+  // at times, with 14 processes on 2 cores and another test beside them) neither publishes a
+  // frame before a live searcher answered nor skips a cloud, so that every check below is about
+  // the fault; short beside the 1 s and 2 s faults, and 24 frames pending at most (of 64).
+  const std::string kDeadline = scaled_ms(100);
 
   Pipeline() {
     const std::string trial = dir.file("synth.trc");
@@ -84,15 +88,19 @@ struct Pipeline {
   }
 };
 
-/// Frames while `part` is down: every frame arrives, consecutive, `part` unanswered, the rest
-/// answered and most of them found.
-void check_degraded(Pipeline& pl, std::size_t part, std::size_t frames) {
+/// Frames captured from `since_ns` on (the fault) while `part` is down: every frame arrives,
+/// consecutive, `part` unanswered, the rest answered and most of them found. Frames captured
+/// earlier may still wait in this subscriber's queue (after a stall they come in a burst): they
+/// are checked for order only.
+void check_degraded(Pipeline& pl, std::size_t part, std::size_t frames, std::int64_t since_ns) {
   std::uint64_t last = pl.next().number();
-  std::size_t others_found = 0, others = 0, unanswered = 0;
-  for (std::size_t i = 0; i < frames; ++i) {
+  std::size_t checked = 0, others_found = 0, others = 0, unanswered = 0;
+  while (checked < frames) {
     const client::Frame& f = pl.next();
     CHECK(f.number() == last + 1);  // every frame published, in order
     last = f.number();
+    if (f.message.header.capture_ns < since_ns) continue;
+    ++checked;
     unanswered += f.message.answered[part] ? 0 : 1;
     for (std::size_t p = 0; p < pl.model.parts.size(); ++p) {
       if (p == part) continue;
@@ -125,9 +133,10 @@ TEST_CASE(
   Pipeline pl;
   pl.settle();
   const std::size_t part = 3;
+  const std::int64_t killed = net::now_ns();
   pl.searchers[part]->signal(SIGKILL);
   CHECK(pl.searchers[part]->wait(scaled(seconds(5))) == 128 + SIGKILL);
-  check_degraded(pl, part, 60);
+  check_degraded(pl, part, 60, killed);
   pl.start_searcher(part);  // returns once the new process reports ready
   CHECK(frames_until_back(pl, part, net::now_ns()) <= 10);
   pl.settle();
@@ -144,8 +153,9 @@ TEST_CASE("SIGSTOP a searcher: the same, and its queue stays bounded") {
   Pipeline pl;
   pl.settle();
   const std::size_t part = 0;
+  const std::int64_t stopped = net::now_ns();
   pl.searchers[part]->signal(SIGSTOP);
-  check_degraded(pl, part, 480);  // two seconds of frames queue up for the frozen process
+  check_degraded(pl, part, 480, stopped);  // two seconds of frames queue up for the frozen one
   const std::int64_t resumed = net::now_ns();
   pl.searchers[part]->signal(SIGCONT);
   // What queued while it was frozen is stale: skipped by policy, so it answers current frames at
