@@ -219,20 +219,23 @@ TEST_CASE("four hosts: labeled as on one machine, and a 2 s cable cut on a searc
 
   SUBCASE("C's cable pulled for 2 s: published on the deadline, C's parts back within 1 s") {
     const std::string deadline = scaled_ms(20);
+    // No cloud skipped as stale in a stall of the whole machine (tens of ms at times): every
+    // frame must be published; the clouds queued for C during the cut are seconds old.
+    const std::string stale = scaled_ms(200);
     // 8 s of frames, the trial looped (fewer frames a second on a slow build, same timeline).
     const auto rate = static_cast<std::size_t>(240 / time_scale()), total = rate * 8;
     const auto stall_ns = static_cast<std::int64_t>(200'000'000 * time_scale());
-    auto selector = start("d", "mocap-selector", model_path,
-                          {"--deadline-ms", deadline, "--stale-ms", deadline});
+    auto selector =
+        start("d", "mocap-selector", model_path, {"--deadline-ms", deadline, "--stale-ms", stale});
     REQUIRE(!event(*selector, "ready", scaled(seconds(10))).is_null());
     const std::string recorded = dir.file("cut.jsonl");
     auto sub = start("d", "mocap-sub", model_path,
                      {"--record", recorded, "--count", std::to_string(total), "--quiet"});
     REQUIRE(!event(*sub, "ready", scaled(seconds(10))).is_null());
     auto b = start("b", "mocap-searcher", model_path,
-                   {"--part", split.b, "--deadline-ms", deadline, "--stale-ms", deadline});
+                   {"--part", split.b, "--deadline-ms", deadline, "--stale-ms", stale});
     auto c = start("c", "mocap-searcher", model_path,
-                   {"--part", split.c, "--deadline-ms", deadline, "--stale-ms", deadline});
+                   {"--part", split.c, "--deadline-ms", deadline, "--stale-ms", stale});
     REQUIRE(!event(*b, "ready", scaled(seconds(10))).is_null());
     REQUIRE(!event(*c, "ready", scaled(seconds(10))).is_null());
     auto ingest = start("a", "mocap-ingest", model_path,
