@@ -32,10 +32,8 @@ constexpr std::size_t kHeaderPointCount = 2;
 constexpr std::size_t kHeaderAnalogValues = 4;
 constexpr std::size_t kHeaderFirstFrame = 6;
 constexpr std::size_t kHeaderLastFrame = 8;
-constexpr std::size_t kHeaderMaxGap = 10;
 constexpr std::size_t kHeaderScale = 12;
 constexpr std::size_t kHeaderDataStart = 16;
-constexpr std::size_t kHeaderAnalogSamples = 18;
 constexpr std::size_t kHeaderRate = 20;
 
 std::string upper(std::string_view text) {

@@ -121,16 +121,16 @@ bool dominant_eigenvector_fast(const std::array<double, 16>& a, double bound,
   // Traces of N^2 and N^3, and det N, for the coefficients.
   double sq[16];
   double tr2 = 0, tr3 = 0;
-  for (int i = 0; i < 4; ++i) {
-    for (int j = 0; j < 4; ++j) {
+  for (std::size_t i = 0; i < 4; ++i) {
+    for (std::size_t j = 0; j < 4; ++j) {
       double v = 0;
-      for (int k = 0; k < 4; ++k) v += a[i * 4 + k] * a[k * 4 + j];
+      for (std::size_t k = 0; k < 4; ++k) v += a[i * 4 + k] * a[k * 4 + j];
       sq[i * 4 + j] = v;
       tr2 += a[i * 4 + j] * a[i * 4 + j];
     }
   }
-  for (int i = 0; i < 4; ++i) {
-    for (int j = 0; j < 4; ++j) tr3 += sq[i * 4 + j] * a[j * 4 + i];
+  for (std::size_t i = 0; i < 4; ++i) {
+    for (std::size_t j = 0; j < 4; ++j) tr3 += sq[i * 4 + j] * a[j * 4 + i];
   }
   // Adjugate of a 4x4 matrix from the 2x2 minors of its top and bottom row pairs (Laplace
   // expansion by complementary minors); returns the determinant.

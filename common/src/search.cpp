@@ -349,10 +349,11 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
       } else {
         for (std::size_t r = 0; r < cloud.size; ++r) {
           const float x = ri[r], y = rj[r];
-          if ((std::abs(x - fac) <= ftac) & (std::abs(y - fbc) <= ftbc))
-            forward.push_back(static_cast<int>(r));
-          if ((std::abs(y - fac) <= ftac) & (std::abs(x - fbc) <= ftbc))
-            backward.push_back(static_cast<int>(r));
+          // All four tests, no short circuit: fewer branches to mispredict.
+          const bool ac_x = std::abs(x - fac) <= ftac, bc_y = std::abs(y - fbc) <= ftbc;
+          const bool ac_y = std::abs(y - fac) <= ftac, bc_x = std::abs(x - fbc) <= ftbc;
+          if (ac_x & bc_y) forward.push_back(static_cast<int>(r));
+          if (ac_y & bc_x) backward.push_back(static_cast<int>(r));
         }
       }
       // Tried in the order of earlier versions (blocks of kOrderBlock points, both orientations

@@ -19,7 +19,6 @@
 namespace mocap::trc {
 namespace {
 
-constexpr std::size_t kHeaderLines = 5;
 // Rows may stop before their last markers (those samples are missing), so a tiny file could
 // otherwise ask for an enormous sample table; legitimate files stay far below this density.
 constexpr std::size_t kMaxSamplesPerByte = 64;

@@ -62,8 +62,8 @@ Rejection bad(std::string& detail, std::string what) {
 std::uint64_t model_id(const Model& model) {
   const std::string text = to_json(model).dump();
   std::uint64_t h = 14695981039346656037ull;
-  for (unsigned char c : text) {
-    h ^= c;
+  for (const char c : text) {
+    h ^= static_cast<unsigned char>(c);
     h *= 1099511628211ull;
   }
   return h;

@@ -153,7 +153,7 @@ inline void check_same_labels(const nlohmann::json& got, const nlohmann::json& w
     if (w["position"].is_null()) {
       CHECK(g["position"].is_null());
     } else {
-      for (int k = 0; k < 3; ++k) {
+      for (std::size_t k = 0; k < 3; ++k) {
         CHECK(g["position"][k].get<double>() ==
               doctest::Approx(w["position"][k].get<double>()).epsilon(1e-9));
       }

@@ -148,7 +148,7 @@ std::size_t find_parameter(const std::vector<std::uint8_t>& bytes, const std::st
                            bytes.begin() + static_cast<std::ptrdiff_t>(offset + 2 + length));
     const std::size_t next_field = offset + 2 + length;
     if (id > 0 && here == name) return next_field + 2;  // the type byte
-    const unsigned to_next = bytes[next_field] | (bytes[next_field + 1] << 8);
+    const unsigned to_next = unsigned{bytes[next_field]} | unsigned{bytes[next_field + 1]} << 8;
     REQUIRE(to_next != 0);
     offset = next_field + to_next;
   }

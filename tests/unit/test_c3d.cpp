@@ -55,7 +55,8 @@ std::size_t offset_after(const Bytes& bytes, const std::string& text) {
 }
 
 std::size_t data_offset(const Bytes& bytes) {
-  const std::size_t block = bytes[16] | (bytes[17] << 8);  // Intel header word 9
+  const std::size_t block = std::size_t{bytes[16]} | std::size_t{bytes[17]}
+                                                         << 8;  // Intel header word 9
   return (block - 1) * 512;
 }
 

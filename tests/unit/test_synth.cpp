@@ -156,7 +156,7 @@ TEST_CASE("synth trial: deterministic per seed, different across seeds") {
 
 TEST_CASE("synth geometry: rigid parts, separated markers, stable links") {
   const Layout layout;
-  for (const std::uint64_t seed : {1, 2, 3}) {
+  for (const std::uint64_t seed : {1u, 2u, 3u}) {
     for (const bool still : {false, true}) {
       CAPTURE(seed);
       CAPTURE(still);
@@ -195,7 +195,7 @@ TEST_CASE("synth geometry: parts are polyhedra told apart by their distances") {
   const auto& parts = layout.spec.parts;
   // The first frame for a few seeds, i.e. a few body proportions.
   std::vector<Trial> trials;
-  for (const std::uint64_t seed : {1, 2, 3, 4, 5}) trials.push_back(walk(seed, 1));
+  for (const std::uint64_t seed : {1u, 2u, 3u, 4u, 5u}) trials.push_back(walk(seed, 1));
   auto distance_in = [&](const Trial& trial, const std::string& a, const std::string& b) {
     return distance(trial.at(0, layout.column.at(a)), trial.at(0, layout.column.at(b)));
   };
@@ -287,7 +287,7 @@ TEST_CASE("synth motion: walks more than 5 m and turns more than 180 degrees in 
   const Layout layout;
   const std::size_t right = layout.column.at("R.IliacCrest"),
                     left = layout.column.at("L.IliacCrest");
-  for (const std::uint64_t seed : {1, 2, 3, 4}) {
+  for (const std::uint64_t seed : {1u, 2u, 3u, 4u}) {
     CAPTURE(seed);
     const Trial trial = walk(seed, 600);
     double travelled = 0, heading = 0, lowest_heading = 0, highest_heading = 0;
@@ -318,7 +318,7 @@ TEST_CASE("synth motion: walks more than 5 m and turns more than 180 degrees in 
 
 TEST_CASE("synth static pose: stands about 1.75 m tall and sways less than 20 mm") {
   const Layout layout;
-  for (const std::uint64_t seed : {1, 2, 3}) {
+  for (const std::uint64_t seed : {1u, 2u, 3u}) {
     CAPTURE(seed);
     const Trial trial = stand(seed);
     const double top = trial.at(0, layout.column.at("Head.Top")).z;
