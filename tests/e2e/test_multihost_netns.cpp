@@ -220,7 +220,8 @@ TEST_CASE("four hosts: labeled as on one machine, and a 2 s cable cut on a searc
   SUBCASE("C's cable pulled for 2 s: published on the deadline, C's parts back within 1 s") {
     const std::string deadline = scaled_ms(20);
     // No cloud skipped as stale in a stall of the whole machine (tens of ms at times): every
-    // frame must be published; the clouds queued for C during the cut are seconds old.
+    // frame must be published. (C gets no backlog after the cut: the PUB drops what it cannot
+    // deliver, and C counts those clouds as gaps.)
     const std::string stale = scaled_ms(200);
     // 8 s of frames, the trial looped (fewer frames a second on a slow build, same timeline).
     const auto rate = static_cast<std::size_t>(240 / time_scale()), total = rate * 8;
