@@ -20,6 +20,7 @@ include(GNUInstallDirs)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(FlatBuffers REQUIRED)
 find_package(cppzmq REQUIRED)
+find_package(ZLIB REQUIRED)  # crc32_z: the wire checksum
 
 # Every executable lands in build/bin, so that `mocap run` finds the services next to itself.
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bin)

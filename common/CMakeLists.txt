@@ -30,7 +30,7 @@ target_compile_features(mocap_common PUBLIC cxx_std_17)
 # mocap_warnings only while building here: the installed package must not hand our warning or
 # sanitizer flags to its consumers, and it need not be exported.
 target_link_libraries(mocap_common PUBLIC nlohmann_json::nlohmann_json mocap_schema
-                                   PRIVATE $<BUILD_INTERFACE:mocap_warnings>)
+                                   PRIVATE ZLIB::ZLIB $<BUILD_INTERFACE:mocap_warnings>)
 set_target_properties(mocap_common PROPERTIES POSITION_INDEPENDENT_CODE ON EXPORT_NAME common)
 # The engine never reads errno after a math call; without it sqrt is one instruction, and the
 # distance table's rows vectorise.

@@ -4,7 +4,7 @@ set -euo pipefail
 # git: the format check lists the tracked sources; iproute2: the multi-host test's `ip netns`
 # (a minimal Debian 12, such as a container image, has neither).
 packages=(build-essential cmake ninja-build pkg-config libzmq3-dev cppzmq-dev libflatbuffers-dev
-  flatbuffers-compiler nlohmann-json3-dev doctest-dev libbenchmark-dev clang-format
+  flatbuffers-compiler nlohmann-json3-dev zlib1g-dev doctest-dev libbenchmark-dev clang-format
   libsystemd-dev systemd shellcheck python3 python3-yaml git iproute2)
 missing=()
 for p in "${packages[@]}"; do

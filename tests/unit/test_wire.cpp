@@ -66,6 +66,20 @@ TEST_CASE("a cloud survives the round trip and numbers its messages") {
   }
 }
 
+TEST_CASE("the checksum is the standard CRC-32, so every build reads every other's messages") {
+  // The check value of the IEEE 802.3 CRC-32 (as zlib, PNG and Ethernet compute it).
+  const std::string check = "123456789";
+  CHECK(wire::crc32(reinterpret_cast<const std::uint8_t*>(check.data()), check.size()) ==
+        0xCBF43926u);
+  CHECK(wire::crc32(nullptr, 0) == 0u);
+  // Past zlib's word-at-a-time stride and tail handling: one byte changed, another value.
+  std::vector<std::uint8_t> bytes(1000);
+  for (std::size_t i = 0; i < bytes.size(); ++i) bytes[i] = static_cast<std::uint8_t>(i * 7);
+  const std::uint32_t whole = wire::crc32(bytes.data(), bytes.size());
+  bytes[997] ^= 1;
+  CHECK(wire::crc32(bytes.data(), bytes.size()) != whole);
+}
+
 TEST_CASE("any flipped bit is caught by the checksum") {
   wire::Encoder enc(1);
   wire::CloudMessage c;
