@@ -63,17 +63,39 @@ std::string Args::required(const std::string& key) const {
   return *v;
 }
 
-double Args::number(const std::string& key, double fallback, double min, double max) const {
-  auto v = get(key);
-  if (!v) return fallback;
+namespace {
+
+double parse_number(const std::string& key, const std::string& text, double min, double max) {
   char* end = nullptr;
   errno = 0;
-  const double d = std::strtod(v->c_str(), &end);
-  if (v->empty() || *end != '\0' || errno != 0 || !std::isfinite(d) || d < min || d > max) {
-    throw UsageError("option --" + key + ": \"" + *v + "\" is not a number in [" +
+  const double d = std::strtod(text.c_str(), &end);
+  if (text.empty() || *end != '\0' || errno != 0 || !std::isfinite(d) || d < min || d > max) {
+    throw UsageError("option --" + key + ": \"" + text + "\" is not a number in [" +
                      std::to_string(min) + ", " + std::to_string(max) + "]");
   }
   return d;
+}
+
+}  // namespace
+
+double Args::number(const std::string& key, double fallback, double min, double max) const {
+  auto v = get(key);
+  return v ? parse_number(key, *v, min, max) : fallback;
+}
+
+std::vector<double> Args::numbers(const std::string& key, const std::vector<double>& fallback,
+                                  double min, double max) const {
+  auto v = get(key);
+  if (!v) return fallback;
+  std::vector<double> out;
+  std::size_t from = 0;
+  for (;;) {
+    const std::size_t comma = v->find(',', from);
+    out.push_back(parse_number(key, v->substr(from, comma - from), min, max));
+    if (comma == std::string::npos) break;
+    from = comma + 1;
+  }
+  return out;
 }
 
 long Args::integer(const std::string& key, long fallback, long min, long max) const {

@@ -6,7 +6,6 @@
 #include <cstdio>
 #include <nlohmann/json.hpp>
 #include <ostream>
-#include <sstream>
 
 #include "mocap/error.hpp"
 #include "mocap/eval.hpp"
@@ -28,7 +27,9 @@ pipeline at 240 Hz, one searcher process per part), next to the original's figur
 pipeline: the whole pipeline at several offered rates, each next to the ZeroMQ floor measured in
 the same run (bench_floor: the same processes and socket pattern with no work), then the
 highest rate sustained with no frame lost; for one searcher process per part and for one
-searcher process serving all parts.
+searcher process serving all parts. Every process it starts inherits its CPU affinity:
+`taskset -c 0 mocap bench pipeline --searchers 1` measures the one-searcher chain (and its
+floor) on one CPU.
   --model FILE        model (default: the built-in subject's)
   --trial FILE        labeled trial to replay (default: the built-in subject, 2400 frames)
   --duration S        seconds per pipeline run (default 10)
@@ -36,6 +37,7 @@ searcher process serving all parts.
   --sustain LIST      rates tried for the highest sustained rate (default
                       1000,2000,3000,4000,5000,6000)
   --sustain-duration S  seconds each of those runs (default 30)
+  --searchers LIST    pipeline shapes, as searcher processes (default: one per part, then 1)
   --json              one JSON object on stdout
 )";
 
@@ -67,13 +69,6 @@ nlohmann::json floor_run(std::size_t workers, double rate, double duration, std:
     throw Error("bench_floor failed (is it built? it sits next to mocap)");
   }
   return nlohmann::json::parse(p.lines().back());
-}
-
-std::vector<double> parse_list(const std::string& text) {
-  std::vector<double> out;
-  std::stringstream in(text);
-  for (std::string item; std::getline(in, item, ',');) out.push_back(std::stod(item));
-  return out;
 }
 
 struct Input {
@@ -198,11 +193,19 @@ int pipeline_bench(const Args& args, std::ostream& out) {
   const Input in = input_of(args);
   const double duration = args.number("duration", 10, 1, 3600);
   const double sustain_duration = args.number("sustain-duration", 30, 1, 3600);
-  const auto rates = parse_list(args.get_or("rates", "240,1000,2000"));
-  const auto sustain = parse_list(args.get_or("sustain", "1000,2000,3000,4000,5000,6000"));
+  const auto rates = args.numbers("rates", {240, 1000, 2000}, 1, 1e6);
+  const auto sustain = args.numbers("sustain", {1000, 2000, 3000, 4000, 5000, 6000}, 1, 1e6);
+  const double parts = static_cast<double>(in.model.parts.size());
+  std::vector<std::size_t> shapes_tried;
+  for (double n : args.numbers("searchers", {parts, 1}, 1, parts)) {
+    if (n != std::floor(n))
+      throw UsageError("option --searchers: " + std::to_string(n) +
+                       " is not a whole number of processes");
+    shapes_tried.push_back(static_cast<std::size_t>(n));
+  }
   const std::size_t cloud_bytes = 24 * in.trial.marker_count() + 300;
   nlohmann::json shapes = nlohmann::json::array();
-  for (std::size_t searchers : {in.model.parts.size(), std::size_t{1}}) {
+  for (std::size_t searchers : shapes_tried) {
     nlohmann::json shape = {{"searcher_processes", searchers}, {"rates", nlohmann::json::array()}};
     for (double rate : rates) {
       const nlohmann::json f = floor_run(searchers, rate, duration, cloud_bytes);

@@ -77,3 +77,22 @@ TEST_CASE("the shipped example configs are valid and list every key") {
     CHECK(doc[key] == value);
   }
 }
+
+TEST_CASE("a list option gives every number, or an error naming the option and the item") {
+  const char* argv[] = {"prog", "--rates", "240,1000,2000", "--bad", "240,,5", "--high", "1,99"};
+  const Args args(7, argv, 1, {"rates", "bad", "high", "absent"}, {});
+  CHECK(args.numbers("rates", {}, 1, 1e6) == std::vector<double>{240, 1000, 2000});
+  CHECK(args.numbers("absent", {3, 4}, 1, 10) == std::vector<double>{3, 4});
+  try {
+    args.numbers("bad", {}, 1, 1e6);
+    FAIL("an empty item was taken");
+  } catch (const UsageError& e) {
+    CHECK(std::string(e.what()).find("--bad: \"\"") != std::string::npos);
+  }
+  try {
+    args.numbers("high", {}, 1, 10);
+    FAIL("an item out of range was taken");
+  } catch (const UsageError& e) {
+    CHECK(std::string(e.what()).find("--high: \"99\"") != std::string::npos);
+  }
+}

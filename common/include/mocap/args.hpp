@@ -25,6 +25,9 @@ class Args {
   /// Typed values; UsageError naming the option when the text is not a number in range.
   double number(const std::string& key, double fallback, double min, double max) const;
   long integer(const std::string& key, long fallback, long min, long max) const;
+  /// A comma-separated list of numbers ("240,1000"), each in range; `fallback` when not given.
+  std::vector<double> numbers(const std::string& key, const std::vector<double>& fallback,
+                              double min, double max) const;
   std::string required(const std::string& key) const;
 
   const std::vector<std::string>& positional() const { return positional_; }
