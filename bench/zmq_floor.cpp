@@ -76,6 +76,7 @@ int worker(const Args& a) {
     while (sub.recv(m, zmq::recv_flags::dontwait)) {
       push.send(zmq::const_buffer(m.data(), m.size()), zmq::send_flags::dontwait);
     }
+    poller.drained(0);
   }
   return 0;
 }
@@ -110,6 +111,7 @@ int sink(const Args& a) {
         pub.send(zmq::const_buffer(m.data(), m.size()), zmq::send_flags::dontwait);
       }
     }
+    poller.drained(0);  // the XPUB is sent on: asked every wait
   }
   return 0;
 }
@@ -151,6 +153,7 @@ int run(const Args& a) {
       latency.push_back(double(net::now_ns() - s.sent_ns) / 1000.0);
       last = Clock::now();
     }
+    poller.drained(0);
     if (!source_proc.running() || source_proc.wait(std::chrono::milliseconds(0))) {
       if (Clock::now() - last > std::chrono::milliseconds(500)) break;
     }

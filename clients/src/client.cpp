@@ -1,5 +1,10 @@
 #include "mocap/client.hpp"
 
+#include <poll.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <climits>
 #include <zmq.hpp>
 
 #include "mocap/net.hpp"
@@ -92,7 +97,9 @@ Subscriber::~Subscriber() {
 
 const Frame* Subscriber::next(std::chrono::milliseconds timeout) {
   const auto end = std::chrono::steady_clock::now() + timeout;
-  zmq::pollitem_t item{impl_->socket.handle(), 0, ZMQ_POLLIN, 0};
+  // Read until EAGAIN, then wait on the socket's ZMQ_FD itself: ZeroMQ signals it when anything
+  // new comes to a socket read dry (one system call, where zmq_poll makes five).
+  pollfd fd{impl_->socket.get(zmq::sockopt::fd), POLLIN, 0};
   for (;;) {
     while (impl_->socket.recv(impl_->msg, zmq::recv_flags::dontwait)) {
       if (impl_->handle()) return &impl_->frame;
@@ -100,9 +107,8 @@ const Frame* Subscriber::next(std::chrono::milliseconds timeout) {
     const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
         end - std::chrono::steady_clock::now());
     if (left.count() <= 0) return nullptr;
-    const int rc = zmq_poll(&item, 1, static_cast<long>(left.count()));
-    if (rc < 0) {
-      if (zmq_errno() == EINTR) return nullptr;
+    if (::poll(&fd, 1, static_cast<int>(std::min<long>(left.count(), INT_MAX))) < 0) {
+      if (errno == EINTR) return nullptr;
       throw zmq::error_t();
     }
   }

@@ -266,18 +266,38 @@ std::uint64_t random_id() {
          static_cast<std::uint64_t>(now_ns());
 }
 
-Poller::Poller(const std::vector<zmq::socket_t*>& sockets) {
-  for (auto* s : sockets) items_.push_back({s->handle(), 0, ZMQ_POLLIN, 0});
-  items_.push_back({nullptr, StopSignal::fd(), ZMQ_POLLIN, 0});
+Poller::Poller(const std::vector<zmq::socket_t*>& sockets)
+    : sockets_(sockets), drained_(sockets.size(), false), readable_(sockets.size(), false) {
+  for (auto* s : sockets) fds_.push_back({s->get(zmq::sockopt::fd), POLLIN, 0});
+  fds_.push_back({StopSignal::fd(), POLLIN, 0});
 }
 
 bool Poller::wait(std::chrono::milliseconds timeout) {
-  for (auto& item : items_) item.revents = 0;
-  if (!StopSignal::requested()) {
-    // EINTR (a signal arrived) is not an error here: the stop flag says what happened.
-    const int rc = zmq_poll(items_.data(), static_cast<int>(items_.size()),
-                            static_cast<long>(timeout.count()));
-    if (rc < 0 && zmq_errno() != EINTR) throw zmq::error_t();
+  // ZMQ_EVENTS of the sockets not known drained; it also takes in their pending commands, so
+  // that their ZMQ_FD signals again when something new comes.
+  auto ask = [&](std::size_t i) {
+    readable_[i] = (sockets_[i]->get(zmq::sockopt::events) & ZMQ_POLLIN) != 0;
+    return readable_[i];
+  };
+  bool any = false;
+  for (std::size_t i = 0; i < sockets_.size(); ++i) {
+    readable_[i] = false;
+    if (!drained_[i] && ask(i)) any = true;
+  }
+  if (StopSignal::requested()) return false;
+  for (auto& f : fds_) f.revents = 0;
+  // EINTR (a signal arrived) is not an error here: the stop flag says what happened.
+  const int rc = ::poll(fds_.data(), fds_.size(), any ? 0 : static_cast<int>(timeout.count()));
+  if (rc < 0 && errno != EINTR) throw zmq::error_t();
+  for (std::size_t i = 0; i < sockets_.size(); ++i) {
+    if (readable_[i] || (fds_[i].revents & POLLIN) == 0) continue;
+    if (drained_[i]) {
+      // Something came: the caller reads until EAGAIN and marks it drained again.
+      readable_[i] = true;
+      drained_[i] = false;
+    } else {
+      ask(i);
+    }
   }
   return !StopSignal::requested();
 }

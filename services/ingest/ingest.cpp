@@ -156,6 +156,7 @@ int relay_live(const Config& config, zmq::context_t& ctx, zmq::socket_t& pub,
       cloud.send_ns = now;
       outputs.send(enc.cloud(cloud));
     }
+    poller.drained(0);
   }
   net::notify_stopping();
   net::print_event("summary", totals());

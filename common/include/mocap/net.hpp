@@ -1,5 +1,7 @@
 #pragma once
 
+#include <poll.h>
+
 #include <chrono>
 #include <cstdint>
 #include <initializer_list>
@@ -108,16 +110,26 @@ struct LoopbackEndpoints {
 std::uint64_t random_id();
 
 /// Waits on a fixed set of sockets plus the stop signal; allocates nothing per wait.
+///
+/// A socket the caller has read until EAGAIN (and not sent on since) is marked with drained():
+/// the next wait() then blocks on its ZMQ_FD alone, which ZeroMQ signals when anything new comes,
+/// instead of asking ZMQ_EVENTS before and after the wait (each ask is two system calls when
+/// nothing is pending: about 10 of the 13 calls a searcher made per frame). Any other socket is
+/// asked ZMQ_EVENTS every wait, as zmq_poll does.
 class Poller {
  public:
   explicit Poller(const std::vector<zmq::socket_t*>& sockets);
   /// Blocks until a socket is readable, a stop is requested or the timeout passes. Returns false
-  /// when a stop was requested.
+  /// when a stop was requested. A drained socket may be reported readable with nothing to read.
   bool wait(std::chrono::milliseconds timeout);
-  bool readable(std::size_t i) const { return (items_[i].revents & ZMQ_POLLIN) != 0; }
+  bool readable(std::size_t i) const { return readable_[i]; }
+  /// The caller's last recv on socket `i` returned EAGAIN (and it has not sent on it since).
+  void drained(std::size_t i) { drained_[i] = true; }
 
  private:
-  std::vector<zmq::pollitem_t> items_;
+  std::vector<zmq::socket_t*> sockets_;
+  std::vector<pollfd> fds_;  ///< each socket's ZMQ_FD, then the stop signal's
+  std::vector<bool> drained_, readable_;
 };
 
 }  // namespace mocap::net
