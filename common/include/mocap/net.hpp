@@ -114,8 +114,8 @@ std::uint64_t random_id();
 /// A socket the caller has read until EAGAIN (and not sent on since) is marked with drained():
 /// the next wait() then blocks on its ZMQ_FD alone, which ZeroMQ signals when anything new comes,
 /// instead of asking ZMQ_EVENTS before and after the wait (each ask is two system calls when
-/// nothing is pending: about 10 of the 13 calls a searcher made per frame). Any other socket is
-/// asked ZMQ_EVENTS every wait, as zmq_poll does.
+/// nothing is pending; a searcher's main thread makes 12 system calls a frame with this, about 19
+/// with zmq_poll). Any other socket is asked ZMQ_EVENTS every wait, as zmq_poll does.
 class Poller {
  public:
   explicit Poller(const std::vector<zmq::socket_t*>& sockets);
