@@ -111,7 +111,7 @@ int sink(const Args& a) {
         pub.send(zmq::const_buffer(m.data(), m.size()), zmq::send_flags::dontwait);
       }
     }
-    poller.drained(0);  // the XPUB is sent on: asked every wait
+    poller.drained(0);  // the PULL; the XPUB (index 1) is sent on, so it is asked every wait
   }
   return 0;
 }

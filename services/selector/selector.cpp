@@ -483,7 +483,7 @@ int Selector::run() {
         on_message(msg);
         flush(Clock::now());
       }
-      poller.drained(0);  // the XPUB (index 1) is sent on: it is asked every wait
+      poller.drained(0);  // the PULL; the XPUB (index 1) is sent on, so it is asked every wait
     }
     if (poller.readable(1)) {
       bool joined = false;
