@@ -73,10 +73,9 @@ int worker(const Args& a) {
   net::Poller poller({&sub});
   zmq::message_t m;
   while (poller.wait(std::chrono::milliseconds(1000))) {
-    while (sub.recv(m, zmq::recv_flags::dontwait)) {
+    while (poller.recv(0, m)) {
       push.send(zmq::const_buffer(m.data(), m.size()), zmq::send_flags::dontwait);
     }
-    poller.drained(0);
   }
   return 0;
 }
@@ -99,7 +98,7 @@ int sink(const Args& a) {
   while (poller.wait(std::chrono::milliseconds(1000))) {
     while (pub.recv(m, zmq::recv_flags::dontwait)) {
     }
-    while (pull.recv(m, zmq::recv_flags::dontwait)) {
+    while (poller.recv(0, m)) {
       Stamp s;
       std::memcpy(&s, m.data(), sizeof s);
       const std::size_t slot = s.frame % kRing;
@@ -111,7 +110,6 @@ int sink(const Args& a) {
         pub.send(zmq::const_buffer(m.data(), m.size()), zmq::send_flags::dontwait);
       }
     }
-    poller.drained(0);  // the PULL; the XPUB (index 1) is sent on, so it is asked every wait
   }
   return 0;
 }
@@ -147,13 +145,12 @@ int run(const Args& a) {
   zmq::message_t m;
   auto last = Clock::now();
   while (poller.wait(std::chrono::milliseconds(100))) {
-    while (sub.recv(m, zmq::recv_flags::dontwait)) {
+    while (poller.recv(0, m)) {
       Stamp s;
       std::memcpy(&s, m.data(), sizeof s);
       latency.push_back(double(net::now_ns() - s.sent_ns) / 1000.0);
       last = Clock::now();
     }
-    poller.drained(0);
     if (!source_proc.running() || source_proc.wait(std::chrono::milliseconds(0))) {
       if (Clock::now() - last > std::chrono::milliseconds(500)) break;
     }

@@ -272,6 +272,12 @@ Poller::Poller(const std::vector<zmq::socket_t*>& sockets)
   fds_.push_back({StopSignal::fd(), POLLIN, 0});
 }
 
+bool Poller::recv(std::size_t i, zmq::message_t& msg) {
+  if (sockets_[i]->recv(msg, zmq::recv_flags::dontwait)) return true;
+  drained_[i] = true;
+  return false;
+}
+
 bool Poller::wait(std::chrono::milliseconds timeout) {
   // ZMQ_EVENTS of the sockets not known drained; it also takes in their pending commands, so
   // that their ZMQ_FD signals again when something new comes.
@@ -292,7 +298,7 @@ bool Poller::wait(std::chrono::milliseconds timeout) {
   for (std::size_t i = 0; i < sockets_.size(); ++i) {
     if (readable_[i] || (fds_[i].revents & POLLIN) == 0) continue;
     if (drained_[i]) {
-      // Something came: the caller reads until EAGAIN and marks it drained again.
+      // Something came: the caller reads it through recv() until false, which drains it again.
       readable_[i] = true;
       drained_[i] = false;
     } else {

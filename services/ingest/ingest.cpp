@@ -131,7 +131,7 @@ int relay_live(const Config& config, zmq::context_t& ctx, zmq::socket_t& pub,
     net::notify_watchdog();
     guards.metrics.update(totals);
     if (!poller.readable(0)) continue;
-    while (pull.recv(msg, zmq::recv_flags::dontwait)) {
+    while (poller.recv(0, msg)) {
       ++counters.live_received;
       const wire::Received r = wire::open(msg.data(), msg.size());
       std::string detail = r.detail;
@@ -156,7 +156,6 @@ int relay_live(const Config& config, zmq::context_t& ctx, zmq::socket_t& pub,
       cloud.send_ns = now;
       outputs.send(enc.cloud(cloud));
     }
-    poller.drained(0);
   }
   net::notify_stopping();
   net::print_event("summary", totals());

@@ -210,8 +210,7 @@ int main(int argc, const char* const* argv) {
       net::notify_watchdog();
       // Updates first: one due for the next cloud must be in place before it is searched.
       if (poller.readable(1)) {
-        while (updates.recv(msg, zmq::recv_flags::dontwait)) on_update(msg);
-        poller.drained(1);
+        while (poller.recv(1, msg)) on_update(msg);
       }
       if (!poller.readable(0)) continue;
       // Take everything queued, then search only the clouds not older than stale_ms (overload
@@ -219,12 +218,7 @@ int main(int argc, const char* const* argv) {
       // cloud's age is its delay beyond the smallest delay seen lately, so the clocks of the
       // ingest's host and this one need not agree.
       std::size_t queued = 0;
-      bool more = true;
-      while (queued < backlog.size() &&
-             (more = sub.recv(backlog[queued], zmq::recv_flags::dontwait).has_value())) {
-        ++queued;
-      }
-      if (!more) poller.drained(0);  // else a full backlog: the socket is asked again next wait
+      while (queued < backlog.size() && poller.recv(0, backlog[queued])) ++queued;
       const std::int64_t arrived_ns = net::now_ns();
       for (std::size_t q = 0; q < queued; ++q) {
         const zmq::message_t& cloud_msg = backlog[q];

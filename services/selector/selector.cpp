@@ -479,11 +479,10 @@ int Selector::run() {
     }
     if (!poller.wait(timeout)) break;
     if (poller.readable(0)) {
-      while (pull.recv(msg, zmq::recv_flags::dontwait)) {
+      while (poller.recv(0, msg)) {
         on_message(msg);
         flush(Clock::now());
       }
-      poller.drained(0);  // the PULL; the XPUB (index 1) is sent on, so it is asked every wait
     }
     if (poller.readable(1)) {
       bool joined = false;

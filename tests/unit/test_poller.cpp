@@ -8,7 +8,16 @@ using namespace mocap;
 
 namespace {
 
-/// Reads every message queued on `s`; how many there were.
+/// Reads every message queued on socket `i` through the poller (which then knows it drained);
+/// how many there were.
+int read_all(net::Poller& poller, std::size_t i) {
+  int n = 0;
+  zmq::message_t m;
+  while (poller.recv(i, m)) ++n;
+  return n;
+}
+
+/// The same, straight from the socket: the poller does not learn that it drained.
 int read_all(zmq::socket_t& s) {
   int n = 0;
   zmq::message_t m;
@@ -32,7 +41,7 @@ struct Link {
 
 }  // namespace
 
-TEST_CASE("a socket read dry and marked drained wakes the wait for the next message") {
+TEST_CASE("a socket read dry through the poller wakes the wait for the next message") {
   zmq::context_t ctx(1);
   Link link(ctx, "inproc://poller");
   net::Poller poller({&link.pull});
@@ -46,8 +55,7 @@ TEST_CASE("a socket read dry and marked drained wakes the wait for the next mess
     if (round % 5 == 0) send(link.push, "and another");
     REQUIRE(poller.wait(wait));
     REQUIRE(poller.readable(0));
-    CHECK(read_all(link.pull) == (round % 5 == 0 ? 2 : 1));
-    poller.drained(0);
+    CHECK(read_all(poller, 0) == (round % 5 == 0 ? 2 : 1));
     // Nothing more came: a wait with no timeout reports nothing.
     REQUIRE(poller.wait(std::chrono::milliseconds(0)));
     CHECK_FALSE(poller.readable(0));
@@ -62,12 +70,11 @@ TEST_CASE("a socket left with messages on it is reported readable until read dry
   REQUIRE(poller.wait(std::chrono::milliseconds(2000)));
   REQUIRE(poller.readable(0));
   zmq::message_t m;
-  REQUIRE(link.pull.recv(m, zmq::recv_flags::dontwait));  // one of three, and not marked drained
+  REQUIRE(poller.recv(0, m));  // one of three: not drained
   // Its ZMQ_FD does not signal again for the two left, so the poller must ask ZMQ_EVENTS.
   REQUIRE(poller.wait(std::chrono::milliseconds(0)));
   CHECK(poller.readable(0));
-  CHECK(read_all(link.pull) == 2);
-  poller.drained(0);
+  CHECK(read_all(poller, 0) == 2);
   REQUIRE(poller.wait(std::chrono::milliseconds(0)));
   CHECK_FALSE(poller.readable(0));
 }
@@ -83,7 +90,8 @@ TEST_CASE("two sockets, one drained and one not, each reported for its own messa
     REQUIRE(poller.wait(std::chrono::milliseconds(2000)));
     CHECK(poller.readable(0) == to_first);
     CHECK(poller.readable(1) == !to_first);
-    CHECK(read_all(to_first ? a.pull : b.pull) == 1);
-    poller.drained(0);  // `a` is always read dry (or had nothing); `b` is asked every wait
+    // `a` read through the poller (drained after its first round), `b` straight from the
+    // socket (asked every wait).
+    CHECK((to_first ? read_all(poller, 0) : read_all(b.pull)) == 1);
   }
 }

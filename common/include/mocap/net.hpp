@@ -111,8 +111,8 @@ std::uint64_t random_id();
 
 /// Waits on a fixed set of sockets plus the stop signal; allocates nothing per wait.
 ///
-/// A socket the caller has read until EAGAIN (and not sent on since) is marked with drained():
-/// the next wait() then blocks on its ZMQ_FD alone, which ZeroMQ signals when anything new comes,
+/// A socket read through recv() until it returns false is known drained: the next wait() then
+/// blocks on its ZMQ_FD alone, which ZeroMQ signals when anything new comes,
 /// instead of asking ZMQ_EVENTS before and after the wait (each ask is two system calls when
 /// nothing is pending; a searcher's main thread makes 12 system calls a frame with this, about 19
 /// with zmq_poll). Any other socket is asked ZMQ_EVENTS every wait, as zmq_poll does.
@@ -123,8 +123,10 @@ class Poller {
   /// when a stop was requested. A drained socket may be reported readable with nothing to read.
   bool wait(std::chrono::milliseconds timeout);
   bool readable(std::size_t i) const { return readable_[i]; }
-  /// The caller's last recv on socket `i` returned EAGAIN (and it has not sent on it since).
-  void drained(std::size_t i) { drained_[i] = true; }
+  /// One message from socket `i` without blocking; false when none is queued (the socket is then
+  /// drained). Only for sockets this process never sends on: a send takes in a socket's pending
+  /// commands and leaves its ZMQ_FD quiet. Read the others directly; they are asked every wait.
+  bool recv(std::size_t i, zmq::message_t& msg);
 
  private:
   std::vector<zmq::socket_t*> sockets_;
