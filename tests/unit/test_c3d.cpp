@@ -55,8 +55,8 @@ std::size_t offset_after(const Bytes& bytes, const std::string& text) {
 }
 
 std::size_t data_offset(const Bytes& bytes) {
-  const std::size_t block = std::size_t{bytes[16]} | std::size_t{bytes[17]}
-                                                         << 8;  // Intel header word 9
+  // Intel header word 9: the first block of the 3D data.
+  const std::size_t block = std::size_t{bytes[16]} | (std::size_t{bytes[17]} << 8);
   return (block - 1) * 512;
 }
 
