@@ -5,16 +5,6 @@
 
 namespace mocap {
 
-Mat3 Mat3::operator*(const Mat3& o) const {
-  Mat3 r;
-  for (int i = 0; i < 3; ++i) {
-    for (int j = 0; j < 3; ++j) {
-      r(i, j) = (*this)(i, 0) * o(0, j) + (*this)(i, 1) * o(1, j) + (*this)(i, 2) * o(2, j);
-    }
-  }
-  return r;
-}
-
 Mat3 Mat3::transposed() const {
   Mat3 r;
   for (int i = 0; i < 3; ++i) {
@@ -282,10 +272,20 @@ Pose fit_triangle(const TriangleTemplate& from, const Vec3* to) {
   }
   const double len = std::sqrt(s * s + c * c);
   const double sn = len > 0 ? s / len : 0, cs = len > 0 ? c / len : 1;
-  Mat3 turn;
-  turn.m = {cs, -sn, 0, sn, cs, 0, 0, 0, 1};
+  // turn * frame_t, written out: the turn mixes the first two rows and keeps the third.
+  const auto& f = from.frame_t.m;
+  Mat3 turned;
+  turned.m = {cs * f[0] - sn * f[3],
+              cs * f[1] - sn * f[4],
+              cs * f[2] - sn * f[5],
+              sn * f[0] + cs * f[3],
+              sn * f[1] + cs * f[4],
+              sn * f[2] + cs * f[5],
+              f[6],
+              f[7],
+              f[8]};
   Pose pose;
-  pose.rotation = to_frame * (turn * from.frame_t);
+  pose.rotation = to_frame * turned;
   pose.translation = ct - pose.rotation * from.centroid;
   return pose;
 }

@@ -89,30 +89,45 @@ constexpr double kShapeFreeMm = 3.0;
 constexpr double kShapeScaleMm = 6.0;
 constexpr double kShapePenaltyCap = 1.0;
 
-/// How unlike every shape seen in calibration the candidate's observed markers are.
-double shape_penalty(const Part& part, const Candidate& c) {
-  if (part.shape_exemplars.empty()) return 0;
-  // The observed pairs' distances, once; then the nearest exemplar over those pairs.
-  float observed[kMaxPartMarkers * (kMaxPartMarkers - 1) / 2];
-  std::uint16_t index[kMaxPartMarkers * (kMaxPartMarkers - 1) / 2];
-  std::size_t pairs = 0;
+/// The part's shape exemplars by pair, as scratch.columns[pair * exemplars + e], so that the
+/// distance to every exemplar is one loop over contiguous floats. Gathered per search, since
+/// adaptation replaces exemplars between frames.
+void gather_exemplars(const Part& part, CandidateSet::Scratch& scratch) {
+  const std::size_t shapes = part.shape_exemplars.size();
+  const std::size_t pairs = part.size() * (part.size() - 1) / 2;
+  make_room(scratch.columns, pairs * shapes);
+  scratch.columns.resize(pairs * shapes);
+  make_room(scratch.worst, shapes);
+  scratch.worst.resize(shapes);
+  for (std::size_t e = 0; e < shapes; ++e) {
+    const std::vector<float>& shape = part.shape_exemplars[e];
+    for (std::size_t k = 0; k < pairs; ++k) scratch.columns[k * shapes + e] = shape[k];
+  }
+}
+
+/// How unlike every shape seen in calibration the candidate's observed markers are: over the
+/// exemplars, the smallest of the largest pairwise-distance difference.
+double shape_penalty(const Part& part, const Candidate& c, const DistanceTable& table,
+                     CandidateSet::Scratch& scratch) {
+  const std::size_t shapes = part.shape_exemplars.size();
+  if (shapes == 0) return 0;
+  float* worst = scratch.worst.data();
+  std::fill(worst, worst + shapes, 0.0f);
   for (std::size_t i = 0; i < part.size(); ++i) {
     if (c.points[i] < 0) continue;
     for (std::size_t j = i + 1; j < part.size(); ++j) {
       if (c.points[j] < 0) continue;
-      observed[pairs] = static_cast<float>(distance(c.positions[i], c.positions[j]));
-      index[pairs++] = static_cast<std::uint16_t>(part.pair_index(i, j));
+      // The table's distance is the same float as one computed from the two points.
+      const float d =
+          table.at(static_cast<std::size_t>(c.points[i]), static_cast<std::size_t>(c.points[j]));
+      const float* column = &scratch.columns[part.pair_index(i, j) * shapes];
+      for (std::size_t e = 0; e < shapes; ++e) {
+        worst[e] = std::max(worst[e], std::abs(d - column[e]));
+      }
     }
   }
-  float best = INFINITY;
-  for (const auto& shape : part.shape_exemplars) {
-    float worst = 0;
-    for (std::size_t k = 0; k < pairs; ++k) {
-      worst = std::max(worst, std::abs(observed[k] - shape[index[k]]));
-    }
-    best = std::min(best, worst);
-    if (best <= kShapeFreeMm) return 0;
-  }
+  const float best = *std::min_element(worst, worst + shapes);
+  if (best <= kShapeFreeMm) return 0;
   const double excess = (best - kShapeFreeMm) / kShapeScaleMm;
   return kShapePenaltyCap * std::min(1.0, excess * excess);
 }
@@ -138,23 +153,57 @@ int nearest_free(const DistanceTable& table, const Cloud& cloud, const Candidate
   return best;
 }
 
-void fit_observed(const Part& part, Candidate& c) {
-  Vec3 from[64], to[64];
+/// The pose of the observed points; the residual is left to finish_candidate(). `from` and `to`
+/// hold part.size() points each (reused, so that nothing is set up per call).
+void fit_observed(const Part& part, Candidate& c, Vec3* from, Vec3* to) {
   std::size_t n = 0;
-  for (std::size_t s = 0; s < part.size() && n < 64; ++s) {
+  for (std::size_t s = 0; s < part.size(); ++s) {
     if (c.points[s] < 0) continue;
     from[n] = part.shape[s];
     to[n] = c.positions[s];
     ++n;
   }
   c.pose = fit_rigid(from, to, n);
-  c.residual_mm = rms_residual(c.pose, from, to, n);
 }
 
+// A fit is tight when all its observed markers but one are within this share of their radius
+// (one marker may sit on a deforming spot, such as a toe).
+constexpr double kTightMisfit = 0.5;
+
+/// From the final pose: the observed count, the residual, the estimates of unseen markers and the
+/// score, each observed marker's misfit computed once for all of them (in slot order, as
+/// rms_residual() and candidate_score() sum them). Returns whether the fit is tight.
+bool finish_candidate(const Part& part, const DistanceTable& table, CandidateSet::Scratch& scratch,
+                      Candidate& c) {
+  int loose = 0;
+  double sum = 0, score = 0;
+  c.observed = 0;
+  for (std::size_t s = 0; s < part.size(); ++s) {
+    const Vec3 at = c.pose.apply(part.shape[s]);
+    if (c.points[s] < 0) {
+      c.positions[s] = at;
+      continue;
+    }
+    ++c.observed;
+    const double d2 = squared_distance(at, c.positions[s]);
+    sum += d2;
+    const double e = std::sqrt(d2) / part.radius[s];
+    score += 1.0 - kMisfitWeight * std::min(1.0, e * e);
+    if (e > kTightMisfit) ++loose;
+  }
+  c.residual_mm = c.observed > 0 ? std::sqrt(sum / c.observed) : 0;
+  c.score = score - shape_penalty(part, c, table, scratch);
+  return loose <= 1;
+}
+
+enum class Placed { loose, tight, bare };
+
 /// Completes a candidate from its seed triangle: pose, other vertices, final fit and score.
-void place_from_seed(const Part& part, const Cloud& cloud, const DistanceTable& table,
-                     const SeedTriangle& seed, const TriangleTemplate& seed_shape, int p, int q,
-                     int r, Candidate& c) {
+/// A triangle that finds none of the part's other markers is left unfinished and reported bare,
+/// unless `finish_bare`.
+Placed place_from_seed(const Part& part, const Cloud& cloud, const DistanceTable& table,
+                       const SeedTriangle& seed, const TriangleTemplate& seed_shape, int p, int q,
+                       int r, bool finish_bare, CandidateSet::Scratch& scratch, Candidate& c) {
   const std::size_t n = part.size();
   const auto a = static_cast<std::size_t>(seed.a), b = static_cast<std::size_t>(seed.b),
              cs = static_cast<std::size_t>(seed.c);
@@ -164,10 +213,8 @@ void place_from_seed(const Part& part, const Cloud& cloud, const DistanceTable& 
   c.positions[a] = cloud.points[p];
   c.positions[b] = cloud.points[q];
   c.positions[cs] = cloud.points[r];
-  const Vec3 from[3] = {part.shape[a], part.shape[b], part.shape[cs]};
   const Vec3 to[3] = {c.positions[a], c.positions[b], c.positions[cs]};
   c.pose = fit_triangle(seed_shape, to);
-  c.residual_mm = rms_residual(c.pose, from, to, 3);
   bool grew = false;
   for (std::size_t s = 0; s < n; ++s) {
     if (c.points[s] >= 0) continue;
@@ -177,8 +224,9 @@ void place_from_seed(const Part& part, const Cloud& cloud, const DistanceTable& 
     c.positions[s] = cloud.points[found];
     grew = true;
   }
+  if (!grew && !finish_bare) return Placed::bare;
   if (grew) {
-    fit_observed(part, c);
+    fit_observed(part, c, scratch.from.data(), scratch.to.data());
     // A point taken on the triangle's rough pose may not survive the better fit.
     bool dropped = false;
     for (std::size_t s = 0; s < n; ++s) {
@@ -188,17 +236,9 @@ void place_from_seed(const Part& part, const Cloud& cloud, const DistanceTable& 
         dropped = true;
       }
     }
-    if (dropped) fit_observed(part, c);
+    if (dropped) fit_observed(part, c, scratch.from.data(), scratch.to.data());
   }
-  c.observed = 0;
-  for (std::size_t s = 0; s < n; ++s) {
-    if (c.points[s] >= 0) {
-      ++c.observed;
-    } else {
-      c.positions[s] = c.pose.apply(part.shape[s]);
-    }
-  }
-  c.score = candidate_score(part, c) - shape_penalty(part, c);
+  return finish_candidate(part, table, scratch, c) ? Placed::tight : Placed::loose;
 }
 
 bool same_assignment(const Candidate& x, const Candidate& y) { return x.points == y.points; }
@@ -248,21 +288,17 @@ void index_neighbours(const DistanceTable& table, std::size_t points, double lo,
   }
   for (std::size_t i = points; i > 0; --i) start[i] = start[i - 1];
   start[0] = 0;
+  // Each list is short (a point has a few others at one length): sorted by insertion.
   for (std::size_t i = 0; i < points; ++i) {
-    if (start[i + 1] - start[i] > 1) std::sort(nb.begin() + start[i], nb.begin() + start[i + 1]);
+    std::uint16_t* list = nb.data() + start[i];
+    const std::uint32_t size = start[i + 1] - start[i];
+    for (std::uint32_t k = 1; k < size; ++k) {
+      const std::uint16_t v = list[k];
+      std::uint32_t h = k;
+      for (; h > 0 && list[h - 1] > v; --h) list[h] = list[h - 1];
+      list[h] = v;
+    }
   }
-}
-
-// A fit is tight when all its observed markers but one are within this share of their radius
-// (one marker may sit on a deforming spot, such as a toe).
-constexpr double kTightMisfit = 0.5;
-
-bool tight(const Part& part, const Candidate& c) {
-  int loose = 0;
-  for (std::size_t s = 0; s < part.size(); ++s) {
-    if (c.points[s] >= 0 && slot_misfit(part, c, s) > kTightMisfit) ++loose;
-  }
-  return loose <= 1;
 }
 
 }  // namespace
@@ -277,19 +313,31 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
   const std::size_t seeds = std::min(options.max_seeds, part.seeds.size());
   CandidateSet::Scratch& scratch = out.scratch;
   scratch.keys.clear();
+  scratch.tight.clear();
   make_room(scratch.keys, 64);
+  make_room(scratch.tight, 64);
   make_room(scratch.triples, 64);
-  make_room(scratch.forward, cloud.size);
-  make_room(scratch.backward, cloud.size);
-  for (std::size_t k = 0; k < seeds; ++k) {
-    // Later seeds exist for when earlier ones are occluded or deformed; once some placement
-    // holds every marker of the part, close to the template, they can only find it again.
-    // (A loose fit of every marker may be the part shifted onto its neighbours' points.)
-    bool complete = false;
-    for (std::size_t i = 0; i < out.size() && !complete; ++i) {
-      complete = out[i].observed == static_cast<int>(n) && tight(part, out[i]);
+  gather_exemplars(part, scratch);
+  if (scratch.from.size() < n) scratch.from.resize(n);
+  if (scratch.to.size() < n) scratch.to.resize(n);
+  // Third vertices are written without a branch: every slot exists, a count says how many hold.
+  if (scratch.forward.size() < cloud.size) scratch.forward.resize(cloud.size);
+  if (scratch.backward.size() < cloud.size) scratch.backward.resize(cloud.size);
+  // Once some placement holds every marker of the part, close to the template, a triangle that
+  // finds no other marker of the part is another reading of three points that the part, seen
+  // whole, does not need; and later seeds, there for when earlier ones are occluded or deformed,
+  // can only find the placement again. (A loose fit of every marker may be the part shifted onto
+  // its neighbours' points, so it does not count.)
+  auto complete = [&] {
+    for (std::size_t i = 0; i < out.size(); ++i) {
+      if (out[i].observed == static_cast<int>(n) && scratch.tight[i]) return true;
     }
-    if (complete) break;
+    return false;
+  };
+  scratch.bare.clear();
+  make_room(scratch.bare, 64);
+  for (std::size_t k = 0; k < seeds; ++k) {
+    if (complete()) break;
     const SeedTriangle& seed = part.seeds[k];
     const double dab = part.dist(seed.a, seed.b), tab = part.tol(seed.a, seed.b);
     const double dac = part.dist(seed.a, seed.c), tac = part.tol(seed.a, seed.c);
@@ -306,8 +354,9 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
       const auto& pts = out[i].points;
       scratch.triples.push_back(triple_key(pts[sa], pts[sb], pts[sc]));
     }
-    // Triangle p-q-r placed on the seed a-b-c, vertex order as given.
-    auto try_triangle = [&](int p, int q, int r) {
+    // Triangle p-q-r placed on the seed a-b-c, vertex order as given. A part of three markers
+    // is whole on any triangle; a bare one of a larger part waits in scratch.bare.
+    auto try_triangle = [&](int p, int q, int r, bool finish_bare) {
       if (r == p || r == q) return;
       // Another seed of this part already found the placement holding this triangle.
       const std::uint64_t triple = triple_key(p, q, r);
@@ -315,7 +364,13 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
         if (t == triple) return;
       }
       Candidate& c = out.add(n);
-      place_from_seed(part, cloud, table, seed, seed_shape, p, q, r, c);
+      const Placed placed = place_from_seed(part, cloud, table, seed, seed_shape, p, q, r,
+                                            finish_bare || n == 3, scratch, c);
+      if (placed == Placed::bare) {
+        out.pop();
+        scratch.bare.push_back({p, q, r});
+        return;
+      }
       const std::uint64_t key = points_key(c.points);
       for (std::size_t i = 0; i + 1 < out.size(); ++i) {
         if (scratch.keys[i] == key && same_assignment(out[i], c)) {
@@ -324,6 +379,7 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
         }
       }
       scratch.keys.push_back(key);
+      scratch.tight.push_back(placed == Placed::tight ? 1 : 0);
       scratch.triples.push_back(triple);
     };
     // Third vertices: the points at the a-c length from a (from the table's range index, as a
@@ -331,43 +387,50 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
     // a pass over the two rows. The same tests in float as a pass over the rows would make.
     const bool indexed = dac + tac + kIndexSlackMm <= table.max_length();
     if (indexed) index_neighbours(table, cloud.size, dac - tac, dac + tac, fac, ftac, scratch);
-    auto& forward = scratch.forward;
-    auto& backward = scratch.backward;
+    int* const forward = scratch.forward.data();
+    int* const backward = scratch.backward.data();
     table.for_each_in_range(dab - tab, dab + tab, [&](const DistanceTable::Pair& pr) {
       const float* ri = table.row(pr.i);
       const float* rj = table.row(pr.j);
-      forward.clear();
-      backward.clear();
+      std::size_t forwards = 0, backwards = 0;
       if (indexed) {
-        const auto& nb = scratch.neighbours;
+        const std::uint16_t* nb = scratch.neighbours.data();
         for (std::uint32_t h = scratch.start[pr.i]; h < scratch.start[pr.i + 1u]; ++h) {
-          if (std::abs(rj[nb[h]] - fbc) <= ftbc) forward.push_back(nb[h]);
+          forward[forwards] = nb[h];
+          forwards += std::abs(rj[nb[h]] - fbc) <= ftbc;
         }
         for (std::uint32_t h = scratch.start[pr.j]; h < scratch.start[pr.j + 1u]; ++h) {
-          if (std::abs(ri[nb[h]] - fbc) <= ftbc) backward.push_back(nb[h]);
+          backward[backwards] = nb[h];
+          backwards += std::abs(ri[nb[h]] - fbc) <= ftbc;
         }
       } else {
         for (std::size_t r = 0; r < cloud.size; ++r) {
           const float x = ri[r], y = rj[r];
-          // All four tests, no short circuit: fewer branches to mispredict.
           const bool ac_x = std::abs(x - fac) <= ftac, bc_y = std::abs(y - fbc) <= ftbc;
           const bool ac_y = std::abs(y - fac) <= ftac, bc_x = std::abs(x - fbc) <= ftbc;
-          if (ac_x & bc_y) forward.push_back(static_cast<int>(r));
-          if (ac_y & bc_x) backward.push_back(static_cast<int>(r));
+          forward[forwards] = static_cast<int>(r);
+          forwards += ac_x & bc_y;
+          backward[backwards] = static_cast<int>(r);
+          backwards += ac_y & bc_x;
         }
       }
       // Tried in the order of earlier versions (blocks of kOrderBlock points, both orientations
       // of a block before the next), which the ranking of equal scores depends on.
       std::size_t f = 0, b = 0;
-      while (f < forward.size() || b < backward.size()) {
-        const int block = std::min(f < forward.size() ? forward[f] / kOrderBlock : INT_MAX,
-                                   b < backward.size() ? backward[b] / kOrderBlock : INT_MAX);
-        for (; f < forward.size() && forward[f] / kOrderBlock == block; ++f)
-          try_triangle(pr.i, pr.j, forward[f]);
-        for (; b < backward.size() && backward[b] / kOrderBlock == block; ++b)
-          try_triangle(pr.j, pr.i, backward[b]);
+      while (f < forwards || b < backwards) {
+        const int block = std::min(f < forwards ? forward[f] / kOrderBlock : INT_MAX,
+                                   b < backwards ? backward[b] / kOrderBlock : INT_MAX);
+        for (; f < forwards && forward[f] / kOrderBlock == block; ++f)
+          try_triangle(pr.i, pr.j, forward[f], false);
+        for (; b < backwards && backward[b] / kOrderBlock == block; ++b)
+          try_triangle(pr.j, pr.i, backward[b], false);
       }
     });
+    // The bare triangles, in the order found, when this seed placed no whole part.
+    if (!scratch.bare.empty() && !complete()) {
+      for (const auto& t : scratch.bare) try_triangle(t[0], t[1], t[2], true);
+    }
+    scratch.bare.clear();
   }
   out.sort_and_trim(options.max_candidates);
 }

@@ -86,3 +86,39 @@ TEST_CASE("loose groups and too few points give no candidates") {
   search_part(model, 0, {fr.points.data(), 2}, table, set);
   CHECK(set.empty());
 }
+
+TEST_CASE("a copy of three markers elsewhere is a candidate only while the part is not whole") {
+  const Model model = toy::model();
+  const Part& upper = model.parts[0];
+  const Trial t = toy::trial(4, 77);
+  // The first seed's three markers again, 600 mm away, with nothing where the fourth would be.
+  const SeedTriangle& seed = upper.seeds[0];
+  const Vec3 shift{600, 0, 0};
+  std::vector<Vec3> copy;
+  for (const int s : {seed.a, seed.b, seed.c}) {
+    copy.push_back(t.at(3, static_cast<std::size_t>(upper.markers[static_cast<std::size_t>(s)])) +
+                   shift);
+  }
+  const int fourth = 6 - seed.a - seed.b - seed.c;
+  auto holds_copy = [](const CandidateSet& set, const Frame& fr) {
+    for (std::size_t i = 0; i < set.size(); ++i) {
+      for (const int p : set[i].points) {
+        if (p >= 0 && fr.truth[static_cast<std::size_t>(p)] < 0) return true;
+      }
+    }
+    return false;
+  };
+  for (const bool whole : {true, false}) {
+    CAPTURE(whole);
+    const std::vector<int> drop = {upper.markers[static_cast<std::size_t>(fourth)]};
+    const Frame fr = frame_of(3, whole ? std::vector<int>{} : drop, copy);
+    DistanceTable table;
+    table.build(fr.points.data(), fr.points.size(), longest_seed_side(model));
+    CandidateSet set;
+    search_part(model, 0, {fr.points.data(), fr.points.size()}, table, set);
+    REQUIRE(!set.empty());
+    CHECK(matches_truth(model, 0, set[0], fr));
+    CHECK(set[0].observed == (whole ? 4 : 3));
+    CHECK(holds_copy(set, fr) == !whole);
+  }
+}

@@ -77,9 +77,12 @@ class DistanceTable {
   }
 
   static long cell_of(double v) {
-    // Far-away coordinates share the outermost cells (still a superset).
-    const double c = std::floor(v / kCellMm);
-    return static_cast<long>(c < -1e9 ? -1e9 : (c > 1e9 ? 1e9 : c));
+    // Far-away coordinates share the outermost cells (still a superset). The floor by hand:
+    // std::floor is a library call without SSE4.1, and this runs for every look-up.
+    double c = v * (1 / kCellMm);
+    c = c < -1e9 ? -1e9 : (c > 1e9 ? 1e9 : c);
+    const auto t = static_cast<long>(c);
+    return t - (c < static_cast<double>(t) ? 1 : 0);
   }
   std::size_t slot_of(long x, long y, long z) const {
     const auto h = static_cast<std::uint64_t>(x) * 0x9E3779B97F4A7C15ull ^

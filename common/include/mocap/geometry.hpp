@@ -49,7 +49,15 @@ struct Mat3 {
     return {m[0] * v.x + m[1] * v.y + m[2] * v.z, m[3] * v.x + m[4] * v.y + m[5] * v.z,
             m[6] * v.x + m[7] * v.y + m[8] * v.z};
   }
-  Mat3 operator*(const Mat3& o) const;
+  Mat3 operator*(const Mat3& o) const {  // inline: the search multiplies two per placement
+    Mat3 r;
+    for (int i = 0; i < 3; ++i) {
+      for (int j = 0; j < 3; ++j) {
+        r(i, j) = (*this)(i, 0) * o(0, j) + (*this)(i, 1) * o(1, j) + (*this)(i, 2) * o(2, j);
+      }
+    }
+    return r;
+  }
   Mat3 transposed() const;
   double determinant() const;
 };

@@ -1,5 +1,6 @@
 #pragma once
 
+#include <array>
 #include <cstddef>
 #include <cstdint>
 #include <vector>
@@ -50,9 +51,14 @@ class CandidateSet {
     std::vector<std::uint32_t> start;       ///< per point + 1: offsets into `neighbours`
     std::vector<std::uint16_t> neighbours;  ///< per point: points at one seed side's length
     std::vector<DistanceTable::Pair> pairs;
-    std::vector<std::uint64_t> keys;     ///< per candidate: hash of its points
-    std::vector<std::uint64_t> triples;  ///< per candidate: its points on the current seed
-    std::vector<int> forward, backward;
+    std::vector<std::uint64_t> keys;       ///< per candidate: hash of its points
+    std::vector<char> tight;               ///< per candidate: all markers but one fit closely
+    std::vector<std::array<int, 3>> bare;  ///< triangles of one seed that found no other marker
+    std::vector<std::uint64_t> triples;    ///< per candidate: its points on the current seed
+    std::vector<int> forward, backward;    ///< third vertices of one pair, sized for a frame
+    std::vector<Vec3> from, to;            ///< one placement's template and observed points
+    std::vector<float> columns;            ///< the part's shape exemplars, by pair
+    std::vector<float> worst;              ///< per exemplar: largest difference from a candidate
   };
   Scratch scratch;
 
@@ -71,7 +77,9 @@ struct SearchOptions {
 /// matched to the nearest unused observed point within the marker's radius, a rigid fit of the
 /// template to all found points, unseen vertices estimated from it; a candidate whose observed
 /// shape is unlike every shape exemplar of calibration scores lower. Duplicate placements are
-/// merged. Loose groups (1-2 markers) yield no candidates: they are placed through their links.
+/// merged. Once a seed has placed the whole part closely, its triangles that found no other marker
+/// are dropped and later seeds are not tried. Loose groups (1-2 markers) yield no candidates:
+/// they are placed through their links.
 void search_part(const Model& model, int part, const Cloud& cloud, const DistanceTable& table,
                  CandidateSet& out, const SearchOptions& options = {});
 
