@@ -34,7 +34,6 @@ void DistanceTable::build(const Vec3* points, std::size_t count, double max_leng
       row[j] = static_cast<float>(std::sqrt(dx * dx + dy * dy + dz * dz));
     }
     row[i] = 0;
-    for (std::size_t j = 0; j < i; ++j) row[j] = matrix_[j * count + i];
   }
   // The range index: the pairs up to max_length by bucket (a counting sort over the matrix's
   // upper triangle; NaN compares false and stays out). Lengths are at most max_length, so their

@@ -196,14 +196,31 @@ bool finish_candidate(const Part& part, const DistanceTable& table, CandidateSet
   return loose <= 1;
 }
 
-enum class Placed { loose, tight, bare };
+/// Whether the triangle p-q-r, placed on `seed` at `pose`, finds another marker of the part: a
+/// point other than its three within the marker's radius of where the pose puts it (what
+/// place_from_seed() would take).
+bool reaches_another(const Part& part, const Cloud& cloud, const DistanceTable& table,
+                     const SeedTriangle& seed, const Pose& pose, int p, int q, int r) {
+  for (std::size_t s = 0; s < part.size(); ++s) {
+    const int slot = static_cast<int>(s);
+    if (slot == seed.a || slot == seed.b || slot == seed.c) continue;
+    const Vec3 at = pose.apply(part.shape[s]);
+    const double r2 = part.radius[s] * part.radius[s];
+    bool found = false;
+    table.for_each_near(at, part.radius[s], [&](std::uint32_t i) {
+      const int pi = static_cast<int>(i);
+      found |= pi != p && pi != q && pi != r && squared_distance(cloud.points[i], at) < r2;
+    });
+    if (found) return true;
+  }
+  return false;
+}
 
-/// Completes a candidate from its seed triangle: pose, other vertices, final fit and score.
-/// A triangle that finds none of the part's other markers is left unfinished and reported bare,
-/// unless `finish_bare`.
-Placed place_from_seed(const Part& part, const Cloud& cloud, const DistanceTable& table,
-                       const SeedTriangle& seed, const TriangleTemplate& seed_shape, int p, int q,
-                       int r, bool finish_bare, CandidateSet::Scratch& scratch, Candidate& c) {
+/// Completes a candidate from its seed triangle, placed at `pose`: other vertices, final fit and
+/// score. Returns whether the fit is tight.
+bool place_from_seed(const Part& part, const Cloud& cloud, const DistanceTable& table,
+                     const SeedTriangle& seed, const Pose& pose, int p, int q, int r,
+                     CandidateSet::Scratch& scratch, Candidate& c) {
   const std::size_t n = part.size();
   const auto a = static_cast<std::size_t>(seed.a), b = static_cast<std::size_t>(seed.b),
              cs = static_cast<std::size_t>(seed.c);
@@ -213,8 +230,7 @@ Placed place_from_seed(const Part& part, const Cloud& cloud, const DistanceTable
   c.positions[a] = cloud.points[p];
   c.positions[b] = cloud.points[q];
   c.positions[cs] = cloud.points[r];
-  const Vec3 to[3] = {c.positions[a], c.positions[b], c.positions[cs]};
-  c.pose = fit_triangle(seed_shape, to);
+  c.pose = pose;
   bool grew = false;
   for (std::size_t s = 0; s < n; ++s) {
     if (c.points[s] >= 0) continue;
@@ -224,7 +240,6 @@ Placed place_from_seed(const Part& part, const Cloud& cloud, const DistanceTable
     c.positions[s] = cloud.points[found];
     grew = true;
   }
-  if (!grew && !finish_bare) return Placed::bare;
   if (grew) {
     fit_observed(part, c, scratch.from.data(), scratch.to.data());
     // A point taken on the triangle's rough pose may not survive the better fit.
@@ -238,7 +253,7 @@ Placed place_from_seed(const Part& part, const Cloud& cloud, const DistanceTable
     }
     if (dropped) fit_observed(part, c, scratch.from.data(), scratch.to.data());
   }
-  return finish_candidate(part, table, scratch, c) ? Placed::tight : Placed::loose;
+  return finish_candidate(part, table, scratch, c);
 }
 
 bool same_assignment(const Candidate& x, const Candidate& y) { return x.points == y.points; }
@@ -363,14 +378,14 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
       for (const std::uint64_t t : scratch.triples) {
         if (t == triple) return;
       }
-      Candidate& c = out.add(n);
-      const Placed placed = place_from_seed(part, cloud, table, seed, seed_shape, p, q, r,
-                                            finish_bare || n == 3, scratch, c);
-      if (placed == Placed::bare) {
-        out.pop();
+      const Vec3 to[3] = {cloud.points[p], cloud.points[q], cloud.points[r]};
+      const Pose pose = fit_triangle(seed_shape, to);
+      if (!finish_bare && n > 3 && !reaches_another(part, cloud, table, seed, pose, p, q, r)) {
         scratch.bare.push_back({p, q, r});
         return;
       }
+      Candidate& c = out.add(n);
+      const bool is_tight = place_from_seed(part, cloud, table, seed, pose, p, q, r, scratch, c);
       const std::uint64_t key = points_key(c.points);
       for (std::size_t i = 0; i + 1 < out.size(); ++i) {
         if (scratch.keys[i] == key && same_assignment(out[i], c)) {
@@ -379,7 +394,7 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
         }
       }
       scratch.keys.push_back(key);
-      scratch.tight.push_back(placed == Placed::tight ? 1 : 0);
+      scratch.tight.push_back(is_tight ? 1 : 0);
       scratch.triples.push_back(triple);
     };
     // Third vertices: the points at the a-c length from a (from the table's range index, as a
@@ -390,22 +405,20 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
     int* const forward = scratch.forward.data();
     int* const backward = scratch.backward.data();
     table.for_each_in_range(dab - tab, dab + tab, [&](const DistanceTable::Pair& pr) {
-      const float* ri = table.row(pr.i);
-      const float* rj = table.row(pr.j);
       std::size_t forwards = 0, backwards = 0;
       if (indexed) {
         const std::uint16_t* nb = scratch.neighbours.data();
         for (std::uint32_t h = scratch.start[pr.i]; h < scratch.start[pr.i + 1u]; ++h) {
           forward[forwards] = nb[h];
-          forwards += std::abs(rj[nb[h]] - fbc) <= ftbc;
+          forwards += std::abs(table.at(pr.j, nb[h]) - fbc) <= ftbc;
         }
         for (std::uint32_t h = scratch.start[pr.j]; h < scratch.start[pr.j + 1u]; ++h) {
           backward[backwards] = nb[h];
-          backwards += std::abs(ri[nb[h]] - fbc) <= ftbc;
+          backwards += std::abs(table.at(pr.i, nb[h]) - fbc) <= ftbc;
         }
       } else {
         for (std::size_t r = 0; r < cloud.size; ++r) {
-          const float x = ri[r], y = rj[r];
+          const float x = table.at(pr.i, r), y = table.at(pr.j, r);
           const bool ac_x = std::abs(x - fac) <= ftac, bc_y = std::abs(y - fbc) <= ftbc;
           const bool ac_y = std::abs(y - fac) <= ftac, bc_x = std::abs(x - fbc) <= ftbc;
           forward[forwards] = static_cast<int>(r);

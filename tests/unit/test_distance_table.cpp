@@ -30,6 +30,14 @@ TEST_CASE("range queries return exactly the pairs in range") {
     CHECK(got == want);
   }
   CHECK(table.at(3, 5) == doctest::Approx(distance(pts[3], pts[5])));
+  // One stored triangle, read either way round; the same float as a distance of the two points.
+  for (std::size_t i = 0; i < pts.size(); ++i) {
+    if (i == 7) continue;
+    CHECK(table.at(i, i) == 0);
+    for (std::size_t j = 0; j < pts.size(); ++j) {
+      if (j != 7 && j != i) CHECK(table.at(i, j) == static_cast<float>(distance(pts[i], pts[j])));
+    }
+  }
 }
 
 TEST_CASE("rebuilding with fewer points reuses the table") {
