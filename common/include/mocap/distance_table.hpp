@@ -68,7 +68,7 @@ class DistanceTable {
 
   static constexpr double kBucketMm = 4.0;
   /// Edge of a grid cell of for_each_near().
-  static constexpr double kCellMm = 48.0;
+  static constexpr double kCellMm = 96.0;
   /// The most points a frame may have: indices are 16 bits.
   static constexpr std::size_t kMaxPoints = 65535;
 
