@@ -1,7 +1,6 @@
 #include "mocap/search.hpp"
 
 #include <algorithm>
-#include <climits>
 #include <cmath>
 #include <cstdint>
 
@@ -41,9 +40,13 @@ Candidate& CandidateSet::add(std::size_t slots) {
 }
 
 void CandidateSet::sort_and_trim(std::size_t limit) {
-  // Sort indices' worth of objects in place; swapping keeps the inner buffers alive.
+  // Sorted in place (swapping keeps the inner buffers alive), on a total order: equal scores are
+  // ranked by their points, so the order does not depend on the order the search found them in.
   std::sort(pool_.begin(), pool_.begin() + static_cast<std::ptrdiff_t>(size_),
-            [](const Candidate& a, const Candidate& b) { return a.score > b.score; });
+            [](const Candidate& a, const Candidate& b) {
+              if (a.score != b.score) return a.score > b.score;
+              return a.points < b.points;
+            });
   size_ = std::min(size_, limit);
 }
 
@@ -271,11 +274,8 @@ std::uint64_t triple_key(int p, int q, int r) {
   return bits(p) << 32 | bits(q) << 16 | bits(r);
 }
 
-// Third vertices used to be found in blocks of this many points; the order is kept.
-constexpr int kOrderBlock = 128;
-
 /// Per point, the points whose distance d from it has |d - length| <= tol (float, as the table
-/// rows hold it), ascending, as lists in scratch.start / scratch.neighbours.
+/// holds it), as lists in scratch.start / scratch.neighbours.
 void index_neighbours(const DistanceTable& table, std::size_t points, double lo, double hi,
                       float length, float tol, CandidateSet::Scratch& scratch) {
   auto& pairs = scratch.pairs;
@@ -303,17 +303,6 @@ void index_neighbours(const DistanceTable& table, std::size_t points, double lo,
   }
   for (std::size_t i = points; i > 0; --i) start[i] = start[i - 1];
   start[0] = 0;
-  // Each list is short (a point has a few others at one length): sorted by insertion.
-  for (std::size_t i = 0; i < points; ++i) {
-    std::uint16_t* list = nb.data() + start[i];
-    const std::uint32_t size = start[i + 1] - start[i];
-    for (std::uint32_t k = 1; k < size; ++k) {
-      const std::uint16_t v = list[k];
-      std::uint32_t h = k;
-      for (; h > 0 && list[h - 1] > v; --h) list[h] = list[h - 1];
-      list[h] = v;
-    }
-  }
 }
 
 }  // namespace
@@ -335,9 +324,6 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
   gather_exemplars(part, scratch);
   if (scratch.from.size() < n) scratch.from.resize(n);
   if (scratch.to.size() < n) scratch.to.resize(n);
-  // Third vertices are written without a branch: every slot exists, a count says how many hold.
-  if (scratch.forward.size() < cloud.size) scratch.forward.resize(cloud.size);
-  if (scratch.backward.size() < cloud.size) scratch.backward.resize(cloud.size);
   // Once some placement holds every marker of the part, close to the template, a triangle that
   // finds no other marker of the part is another reading of three points that the part, seen
   // whole, does not need; and later seeds, there for when earlier ones are occluded or deformed,
@@ -402,41 +388,25 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
     // a pass over the two rows. The same tests in float as a pass over the rows would make.
     const bool indexed = dac + tac + kIndexSlackMm <= table.max_length();
     if (indexed) index_neighbours(table, cloud.size, dac - tac, dac + tac, fac, ftac, scratch);
-    int* const forward = scratch.forward.data();
-    int* const backward = scratch.backward.data();
     table.for_each_in_range(dab - tab, dab + tab, [&](const DistanceTable::Pair& pr) {
-      std::size_t forwards = 0, backwards = 0;
+      // The order of the tries does not matter: sort_and_trim() ranks on a total order.
       if (indexed) {
         const std::uint16_t* nb = scratch.neighbours.data();
         for (std::uint32_t h = scratch.start[pr.i]; h < scratch.start[pr.i + 1u]; ++h) {
-          forward[forwards] = nb[h];
-          forwards += std::abs(table.at(pr.j, nb[h]) - fbc) <= ftbc;
+          if (std::abs(table.at(pr.j, nb[h]) - fbc) <= ftbc) try_triangle(pr.i, pr.j, nb[h], false);
         }
         for (std::uint32_t h = scratch.start[pr.j]; h < scratch.start[pr.j + 1u]; ++h) {
-          backward[backwards] = nb[h];
-          backwards += std::abs(table.at(pr.i, nb[h]) - fbc) <= ftbc;
+          if (std::abs(table.at(pr.i, nb[h]) - fbc) <= ftbc) try_triangle(pr.j, pr.i, nb[h], false);
         }
       } else {
         for (std::size_t r = 0; r < cloud.size; ++r) {
           const float x = table.at(pr.i, r), y = table.at(pr.j, r);
-          const bool ac_x = std::abs(x - fac) <= ftac, bc_y = std::abs(y - fbc) <= ftbc;
-          const bool ac_y = std::abs(y - fac) <= ftac, bc_x = std::abs(x - fbc) <= ftbc;
-          forward[forwards] = static_cast<int>(r);
-          forwards += ac_x & bc_y;
-          backward[backwards] = static_cast<int>(r);
-          backwards += ac_y & bc_x;
+          const int third = static_cast<int>(r);
+          if (std::abs(x - fac) <= ftac && std::abs(y - fbc) <= ftbc)
+            try_triangle(pr.i, pr.j, third, false);
+          if (std::abs(y - fac) <= ftac && std::abs(x - fbc) <= ftbc)
+            try_triangle(pr.j, pr.i, third, false);
         }
-      }
-      // Tried in the order of earlier versions (blocks of kOrderBlock points, both orientations
-      // of a block before the next), which the ranking of equal scores depends on.
-      std::size_t f = 0, b = 0;
-      while (f < forwards || b < backwards) {
-        const int block = std::min(f < forwards ? forward[f] / kOrderBlock : INT_MAX,
-                                   b < backwards ? backward[b] / kOrderBlock : INT_MAX);
-        for (; f < forwards && forward[f] / kOrderBlock == block; ++f)
-          try_triangle(pr.i, pr.j, forward[f], false);
-        for (; b < backwards && backward[b] / kOrderBlock == block; ++b)
-          try_triangle(pr.j, pr.i, backward[b], false);
       }
     });
     // The bare triangles, in the order found, when this seed placed no whole part.

@@ -122,3 +122,20 @@ TEST_CASE("a copy of three markers elsewhere is a candidate only while the part 
     CHECK(holds_copy(set, fr) == !whole);
   }
 }
+
+TEST_CASE("equal scores are ranked by their points, whatever order they were added in") {
+  for (const bool reversed : {false, true}) {
+    CandidateSet set;
+    const std::vector<std::vector<int>> points = {{4, 1, -1}, {2, 7, 3}, {2, 5, 9}};
+    for (std::size_t k = 0; k < points.size(); ++k) {
+      Candidate& c = set.add(3);
+      c.points = points[reversed ? points.size() - 1 - k : k];
+      c.score = c.points[0] == 4 ? 3.0 : 2.5;
+    }
+    set.sort_and_trim(16);
+    REQUIRE(set.size() == 3);
+    CHECK(set[0].points == points[0]);
+    CHECK(set[1].points == points[2]);
+    CHECK(set[2].points == points[1]);
+  }
+}

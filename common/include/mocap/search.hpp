@@ -43,7 +43,7 @@ class CandidateSet {
   /// Storage for `candidates` candidates of `slots` markers, made now rather than by add().
   void reserve(std::size_t candidates, std::size_t slots);
   void pop() { --size_; }
-  /// Sorts by score, best first, and keeps at most `limit`.
+  /// Sorts by score, best first (equal scores by their points), and keeps at most `limit`.
   void sort_and_trim(std::size_t limit);
 
   /// Buffers search_part() reuses from frame to frame, so that a steady stream allocates nothing.
@@ -55,7 +55,6 @@ class CandidateSet {
     std::vector<char> tight;               ///< per candidate: all markers but one fit closely
     std::vector<std::array<int, 3>> bare;  ///< triangles of one seed that found no other marker
     std::vector<std::uint64_t> triples;    ///< per candidate: its points on the current seed
-    std::vector<int> forward, backward;    ///< third vertices of one pair, sized for a frame
     std::vector<Vec3> from, to;            ///< one placement's template and observed points
     std::vector<float> columns;            ///< the part's shape exemplars, by pair
     std::vector<float> worst;              ///< per exemplar: largest difference from a candidate
