@@ -2,8 +2,11 @@
 // parts' search, selection, the whole frame; on the built-in synthetic subject and on Hamner's
 // running trial, with 0, 5 and 20 ghosts a frame. Figures, not tests:
 //   build/bin/bench_engine --benchmark_min_time=0.5
+//   build/bin/bench_engine --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
+//   (mean, median, stddev and min of the repetitions)
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <map>
 #include <memory>
 #include <string>
@@ -168,6 +171,10 @@ void whole_frame(benchmark::State& state) {
 
 void args(benchmark::internal::Benchmark* b) {
   b->ArgNames({"hamner", "ghosts"});
+  // With --benchmark_repetitions, the fastest repetition too: on a shared machine the others
+  // carry other tenants' time.
+  b->ComputeStatistics(
+      "min", [](const std::vector<double>& v) { return *std::min_element(v.begin(), v.end()); });
   for (int subject : {0, 1}) {
     for (int ghosts : {0, 5, 20}) b->Args({subject, ghosts});
   }
