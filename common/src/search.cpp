@@ -71,17 +71,15 @@ double slot_misfit(const Part& part, const Candidate& c, std::size_t slot) {
   return distance(c.pose.apply(part.shape[slot]), c.positions[slot]) / part.radius[slot];
 }
 
-double slot_score(const Part& part, const Candidate& c, std::size_t slot) {
-  const double e = slot_misfit(part, c, slot);
-  return 1.0 - kMisfitWeight * std::min(1.0, e * e);
-}
+namespace {
 
-double candidate_score(const Part& part, const Candidate& c) {
-  double score = 0;
-  for (std::size_t s = 0; s < part.size(); ++s) {
-    if (c.points[s] >= 0) score += slot_score(part, c, s);
-  }
-  return score;
+/// What an observed marker at misfit `e` (as slot_misfit() measures it) adds to a score.
+double misfit_score(double e) { return 1.0 - kMisfitWeight * std::min(1.0, e * e); }
+
+}  // namespace
+
+double slot_score(const Part& part, const Candidate& c, std::size_t slot) {
+  return misfit_score(slot_misfit(part, c, slot));
 }
 
 namespace {
@@ -174,8 +172,8 @@ void fit_observed(const Part& part, Candidate& c, Vec3* from, Vec3* to) {
 constexpr double kTightMisfit = 0.5;
 
 /// From the final pose: the observed count, the residual, the estimates of unseen markers and the
-/// score, each observed marker's misfit computed once for all of them (in slot order, as
-/// rms_residual() and candidate_score() sum them). Returns whether the fit is tight.
+/// score, each observed marker's misfit computed once for all of them (the residual summed in slot
+/// order, as rms_residual() sums it). Returns whether the fit is tight.
 bool finish_candidate(const Part& part, const DistanceTable& table, CandidateSet::Scratch& scratch,
                       Candidate& c) {
   int loose = 0;
@@ -191,7 +189,7 @@ bool finish_candidate(const Part& part, const DistanceTable& table, CandidateSet
     const double d2 = squared_distance(at, c.positions[s]);
     sum += d2;
     const double e = std::sqrt(d2) / part.radius[s];
-    score += 1.0 - kMisfitWeight * std::min(1.0, e * e);
+    score += misfit_score(e);
     if (e > kTightMisfit) ++loose;
   }
   c.residual_mm = c.observed > 0 ? std::sqrt(sum / c.observed) : 0;

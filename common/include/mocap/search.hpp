@@ -95,7 +95,4 @@ double slot_misfit(const Part& part, const Candidate& c, std::size_t slot);
 double slot_score(const Part& part, const Candidate& c, std::size_t slot);
 inline constexpr double kMisfitWeight = 0.5;
 
-/// Sum of slot_score over the observed slots.
-double candidate_score(const Part& part, const Candidate& c);
-
 }  // namespace mocap
