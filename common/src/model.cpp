@@ -46,12 +46,47 @@ double min_altitude(const Vec3& a, const Vec3& b, const Vec3& c) {
 
 // Triangles thinner than this are poorly conditioned for placing a part.
 constexpr double kMinSeedAltitudeMm = 8.0;
+// Seeds at least this share of the part's best altitude count as well shaped.
+constexpr double kWellShapedShare = 0.5;
 
+/// How many other vertex orders of the part's own markers the seed's three side tests accept:
+/// each is a triangle that the search finds, places and rejects on every frame that shows the
+/// part (a near-equilateral seed on a near-regular part matches itself many times over).
+int self_matches(const Part& part, const SeedTriangle& seed) {
+  const int n = static_cast<int>(part.size());
+  if (part.distance.size() != part.size() * part.size() ||
+      part.tolerance.size() != part.distance.size())
+    return 0;
+  auto fits = [&](int i, int j, int a, int b) {
+    return std::abs(part.dist(i, j) - part.dist(a, b)) <= part.tol(a, b);
+  };
+  int count = 0;
+  for (int i = 0; i < n; ++i) {
+    for (int j = 0; j < n; ++j) {
+      if (j == i || !fits(i, j, seed.a, seed.b)) continue;
+      for (int k = 0; k < n; ++k) {
+        if (k == i || k == j || (i == seed.a && j == seed.b && k == seed.c)) continue;
+        if (fits(i, k, seed.a, seed.c) && fits(j, k, seed.b, seed.c)) ++count;
+      }
+    }
+  }
+  return count;
+}
+
+/// The part's seed triangles, in the order the search tries them: the well-shaped ones first,
+/// those the part's own markers match least often before the others, then by altitude; then
+/// the thinner ones by altitude.
 void index_seeds(Part& part) {
   part.seeds.clear();
   if (!part.rigid() || part.shape.size() != part.size()) return;
-  std::vector<std::pair<double, SeedTriangle>> all;
+  struct Ranked {
+    double altitude;
+    int matches;
+    SeedTriangle seed;
+  };
+  std::vector<Ranked> all;
   const int n = static_cast<int>(part.size());
+  double best = 0;
   for (int a = 0; a < n; ++a) {
     for (int b = a + 1; b < n; ++b) {
       for (int c = b + 1; c < n; ++c) {
@@ -59,13 +94,21 @@ void index_seeds(Part& part) {
         const double h =
             min_altitude(s[static_cast<std::size_t>(a)], s[static_cast<std::size_t>(b)],
                          s[static_cast<std::size_t>(c)]);
-        if (h >= kMinSeedAltitudeMm) all.push_back({h, SeedTriangle{a, b, c}});
+        if (h < kMinSeedAltitudeMm) continue;
+        const SeedTriangle seed{a, b, c};
+        all.push_back({h, self_matches(part, seed), seed});
+        best = std::max(best, h);
       }
     }
   }
-  std::stable_sort(all.begin(), all.end(),
-                   [](const auto& x, const auto& y) { return x.first > y.first; });
-  for (const auto& [h, t] : all) part.seeds.push_back(t);
+  const double well_shaped = kWellShapedShare * best;
+  std::stable_sort(all.begin(), all.end(), [&](const Ranked& x, const Ranked& y) {
+    const bool xw = x.altitude >= well_shaped, yw = y.altitude >= well_shaped;
+    if (xw != yw) return xw;
+    if (xw && x.matches != y.matches) return x.matches < y.matches;
+    return x.altitude > y.altitude;
+  });
+  for (const Ranked& r : all) part.seeds.push_back(r.seed);
 }
 
 }  // namespace

@@ -1,5 +1,6 @@
 #include <doctest/doctest.h>
 
+#include <array>
 #include <nlohmann/json.hpp>
 
 #include "mocap/calibrate.hpp"
@@ -77,4 +78,29 @@ TEST_CASE("models survive a JSON round trip and bad keys are named") {
   broken = doc;
   broken["format"] = "parts";
   CHECK_THROWS_AS(model_from_json(broken, "m.json"), ConfigError);
+}
+
+TEST_CASE("seeds: well-shaped triangles the part matches least often first, thin ones last") {
+  // A-B-D is the best shaped triangle, but isosceles: B-A-D passes its three side tests too, so
+  // the search would place (and reject) the part's own markers in that order on every frame.
+  // A-C-D, a little thinner and matched only by itself, goes first. B-C-D and A-B-C are thinner
+  // than half the best altitude and follow, by altitude.
+  Model m;
+  m.markers = {"A", "B", "C", "D"};
+  Part part;
+  part.name = "block";
+  part.markers = {0, 1, 2, 3};
+  part.shape = {{0, 0, 0}, {100, 0, 0}, {70, 30, 0}, {50, 40, 110}};
+  for (const Vec3& p : part.shape) {
+    for (const Vec3& q : part.shape) {
+      part.distance.push_back(distance(p, q));
+      part.tolerance.push_back(5.0);
+    }
+  }
+  m.parts.push_back(part);
+  m.index();
+  std::vector<std::array<int, 3>> order;
+  for (const SeedTriangle& s : m.parts[0].seeds) order.push_back({s.a, s.b, s.c});
+  const std::vector<std::array<int, 3>> expected = {{0, 2, 3}, {0, 1, 3}, {1, 2, 3}, {0, 1, 2}};
+  CHECK(order == expected);
 }

@@ -36,7 +36,7 @@ struct Part {
   std::vector<double> distance;     ///< slots x slots mean pairwise distances, mm
   std::vector<double> tolerance;    ///< slots x slots half-width accepted around `distance`, mm
   std::vector<double> radius;       ///< per slot: how far an observed point may be from prediction
-  std::vector<SeedTriangle> seeds;  ///< well-shaped triangles, best first (rigid parts only)
+  std::vector<SeedTriangle> seeds;  ///< well-shaped, least self-matching first (rigid parts only)
   std::vector<PartLink> links;
   /// Shapes seen in calibration (a spread-out subset of the frames that show the whole part),
   /// each as its pairwise distances in pair_index() order: a part that is not quite rigid (a
