@@ -283,7 +283,7 @@ void fit_links(const Observations& obs, Model& model) {
           Pose pose;
           const Vec3& l = obs.at(f, link.marker);
           if (!is_finite(l) || !frame_pose(obs, f, part, pose)) continue;
-          locals.push_back(pose.rotation.transposed() * (l - pose.translation));
+          locals.push_back(pose.unapply(l));
         }
       }
       link.exemplars = spread_out(locals, cs.link_exemplars);

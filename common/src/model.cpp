@@ -124,17 +124,20 @@ void Model::index() {
     }
   }
   const std::size_t n = parts.size();
-  part_ranges.assign(n, {});
+  marker_ranges.assign(markers.size(), {});
+  links_to.assign(n, {});
   pair_ranges.assign(n * n, {});
   pair_linked.assign(n * n, 0);
   for (std::size_t p = 0; p < n; ++p) {
     Part& part = parts[p];
     index_seeds(part);
-    for (auto& link : part.links) {
+    for (std::size_t k = 0; k < part.links.size(); ++k) {
+      PartLink& link = part.links[k];
       link.other_part = marker_part[static_cast<std::size_t>(link.marker)];
       link.other_slot = marker_slot[static_cast<std::size_t>(link.marker)];
       const auto q = static_cast<std::size_t>(link.other_part);
       pair_linked[p * n + q] = pair_linked[q * n + p] = 1;
+      links_to[q].push_back({static_cast<int>(p), static_cast<int>(k)});
     }
   }
   for (std::size_t i = 0; i < link_ranges.size(); ++i) {
@@ -142,7 +145,7 @@ void Model::index() {
         static_cast<std::size_t>(marker_part[static_cast<std::size_t>(link_ranges[i].a)]);
     const auto b =
         static_cast<std::size_t>(marker_part[static_cast<std::size_t>(link_ranges[i].b)]);
-    part_ranges[a].push_back(static_cast<int>(i));
+    marker_ranges[static_cast<std::size_t>(link_ranges[i].a)].push_back(static_cast<int>(i));
     pair_ranges[a * n + b].push_back(static_cast<int>(i));
     pair_linked[a * n + b] = pair_linked[b * n + a] = 1;
   }

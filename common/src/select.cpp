@@ -40,7 +40,7 @@ constexpr double kLinkRejectMm = 150.0;
 /// placed at `pose`.
 double exemplar_penalty(const PartLink& link, const Pose& pose, const Vec3& at) {
   if (link.exemplars.empty()) return 0;
-  const Vec3 local = pose.rotation.transposed() * (at - pose.translation);
+  const Vec3 local = pose.unapply(at);
   double best = INFINITY;
   constexpr double kFree = kLinkAllowanceMm * kLinkAllowanceMm;
   for (const auto& e : link.exemplars) {
@@ -263,10 +263,9 @@ constexpr double kElementAmbiguousCost = 1.0;
 double link_cost(const Model& model, const Labeling& out, int m, const Vec3& at) {
   double cost = 0;
   int checked = 0;
-  const int part = model.marker_part[uz(m)];
-  for (int ri : model.part_ranges[uz(part)]) {
+  for (int ri : model.marker_ranges[uz(m)]) {
     const LinkRange& r = model.link_ranges[uz(ri)];
-    if (r.a != m || !labeled(out.markers[uz(r.b)])) continue;
+    if (!labeled(out.markers[uz(r.b)])) continue;
     const double d = distance(at, out.markers[uz(r.b)].position);
     if (!(d >= r.min_mm && d <= r.max_mm)) return kBroken;
     const double mid = 0.5 * (r.min_mm + r.max_mm), half = 0.5 * (r.max_mm - r.min_mm);
@@ -604,13 +603,10 @@ double final_link_penalty(const Model& model, const Labeling& out, std::size_t p
     const MarkerLabel& m = out.markers[uz(link.marker)];
     if (labeled(m)) penalty += exemplar_penalty(link, c.pose, m.position);
   }
-  for (std::size_t q = 0; q < model.parts.size(); ++q) {
-    if (q == p || !model.parts[q].rigid() || !out.parts[q].found) continue;
-    for (const auto& link : model.parts[q].links) {
-      if (uz(link.other_part) == p) {
-        penalty += exemplar_penalty(link, out.parts[q].pose, c.positions[uz(link.other_slot)]);
-      }
-    }
+  for (const auto& [q, k] : model.links_to[p]) {
+    if (uz(q) == p || !model.parts[uz(q)].rigid() || !out.parts[uz(q)].found) continue;
+    const PartLink& link = model.parts[uz(q)].links[uz(k)];
+    penalty += exemplar_penalty(link, out.parts[uz(q)].pose, c.positions[uz(link.other_slot)]);
   }
   return penalty;
 }

@@ -1,5 +1,6 @@
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <array>
 #include <nlohmann/json.hpp>
 
@@ -21,6 +22,23 @@ TEST_CASE("calibration recovers the rigid shape and link ranges") {
   CHECK(!m.parts[2].rigid());
   CHECK(!m.link_ranges.empty());
   for (const auto& r : m.link_ranges) CHECK(r.min_mm <= r.max_mm);
+  // The derived look-ups: each range under its first marker, each link under the part it names.
+  for (std::size_t i = 0; i < m.link_ranges.size(); ++i) {
+    const auto& under = m.marker_ranges[static_cast<std::size_t>(m.link_ranges[i].a)];
+    CHECK(std::count(under.begin(), under.end(), static_cast<int>(i)) == 1);
+  }
+  std::size_t links = 0;
+  for (std::size_t p = 0; p < m.parts.size(); ++p) {
+    for (std::size_t k = 0; k < m.parts[p].links.size(); ++k) {
+      const auto& to = m.links_to[static_cast<std::size_t>(m.parts[p].links[k].other_part)];
+      const std::pair<int, int> entry{static_cast<int>(p), static_cast<int>(k)};
+      CHECK(std::count(to.begin(), to.end(), entry) == 1);
+      ++links;
+    }
+  }
+  std::size_t listed = 0;
+  for (const auto& to : m.links_to) listed += to.size();
+  CHECK(listed == links);
   // The template is centred and the link exemplars are spread out, not all frames.
   Vec3 c;
   for (const auto& p : upper.shape) c += p;

@@ -31,6 +31,18 @@ TEST_CASE("fit_rigid recovers a known pose") {
   CHECK(fit.rotation.determinant() == doctest::Approx(1.0));
 }
 
+TEST_CASE("unapply undoes apply and is the transposed rotation") {
+  const Pose pose = known_pose();
+  const Vec3 p{12.5, -40, 7};
+  const Vec3 back = pose.unapply(pose.apply(p));
+  CHECK(distance(back, p) < 1e-9);
+  const Vec3 q{-3, 250, 90};
+  const Vec3 expected = pose.rotation.transposed() * (q - pose.translation);
+  CHECK(pose.unapply(q).x == expected.x);
+  CHECK(pose.unapply(q).y == expected.y);
+  CHECK(pose.unapply(q).z == expected.z);
+}
+
 TEST_CASE("fit_rigid is the least-squares rotation, for any rotation angle and noise") {
   // No small turn of the fitted pose about its fitted centroid fits better.
   std::mt19937 random(5);

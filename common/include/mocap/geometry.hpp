@@ -76,6 +76,13 @@ struct Pose {
   Vec3 translation;
 
   Vec3 apply(const Vec3& p) const { return rotation * p + translation; }
+  /// The inverse transform: rotation^T * (p - translation).
+  Vec3 unapply(const Vec3& p) const {
+    const Vec3 d = p - translation;
+    const auto& m = rotation.m;
+    return {m[0] * d.x + m[3] * d.y + m[6] * d.z, m[1] * d.x + m[4] * d.y + m[7] * d.z,
+            m[2] * d.x + m[5] * d.y + m[8] * d.z};
+  }
 };
 
 /// Best rigid fit (Horn's quaternion method, least squares, no scaling) that maps `from[i]` onto

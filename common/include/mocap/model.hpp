@@ -87,7 +87,10 @@ struct Model {
   CalibrationSettings settings;
 
   // Derived by index():
-  std::vector<std::vector<int>> part_ranges;  ///< per part: link_ranges whose `a` is in it
+  std::vector<std::vector<int>> marker_ranges;  ///< per marker: link_ranges whose `a` it is
+  /// Per part p: the links of other parts that name one of p's markers, as (part, link index),
+  /// in part then link order.
+  std::vector<std::vector<std::pair<int, int>>> links_to;
   std::vector<std::vector<int>> pair_ranges;  ///< parts x parts: link_ranges from a to b
   std::vector<char> pair_linked;  ///< parts x parts: a range or a link joins the two parts
   std::string info_json;  ///< free-form provenance (trials used, ignored labels), kept as JSON text
