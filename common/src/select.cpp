@@ -642,6 +642,9 @@ void refine_permutations(const Model& model, const std::vector<const CandidateSe
         best_value = current.score - final_link_penalty(model, out, p, current);
         valued = true;
       }
+      // Penalties are never negative: a candidate scoring no more than the best value so far
+      // cannot beat it, whatever its links.
+      if (set[j].score <= best_value) continue;
       const double value = set[j].score - final_link_penalty(model, out, p, set[j]);
       if (value > best_value) {
         best_value = value;
