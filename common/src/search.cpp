@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <cstring>
 
 namespace mocap {
 
@@ -91,18 +92,31 @@ constexpr double kShapeScaleMm = 6.0;
 constexpr double kShapePenaltyCap = 1.0;
 
 /// The part's shape exemplars by pair, as scratch.columns[pair * exemplars + e], so that the
-/// distance to every exemplar is one loop over contiguous floats. Gathered per search, since
-/// adaptation replaces exemplars between frames.
+/// distance to every exemplar is one loop over contiguous floats. Exemplars change between
+/// frames (with adaptation, the run-time one every few frames), so each is compared with the copy
+/// the columns were made from, and only those that differ are written again.
 void gather_exemplars(const Part& part, CandidateSet::Scratch& scratch) {
   const std::size_t shapes = part.shape_exemplars.size();
   const std::size_t pairs = part.size() * (part.size() - 1) / 2;
-  make_room(scratch.columns, pairs * shapes);
-  scratch.columns.resize(pairs * shapes);
-  make_room(scratch.worst, shapes);
-  scratch.worst.resize(shapes);
+  // Another count of exemplars or of markers (a part of another model): all are written.
+  const bool all = scratch.made_from.size() != shapes * pairs ||
+                   scratch.columns.size() != shapes * pairs || scratch.worst.size() != shapes;
+  if (all) {
+    make_room(scratch.made_from, shapes * pairs);
+    make_room(scratch.columns, shapes * pairs);
+    make_room(scratch.worst, shapes);
+    scratch.made_from.resize(shapes * pairs);
+    scratch.columns.resize(shapes * pairs);
+    scratch.worst.resize(shapes);
+  }
   for (std::size_t e = 0; e < shapes; ++e) {
-    const std::vector<float>& shape = part.shape_exemplars[e];
-    for (std::size_t k = 0; k < pairs; ++k) scratch.columns[k * shapes + e] = shape[k];
+    const float* shape = part.shape_exemplars[e].data();
+    float* copy = &scratch.made_from[e * pairs];
+    if (!all && std::memcmp(shape, copy, pairs * sizeof(float)) == 0) continue;
+    for (std::size_t k = 0; k < pairs; ++k) {
+      copy[k] = shape[k];
+      scratch.columns[k * shapes + e] = shape[k];
+    }
   }
 }
 

@@ -139,3 +139,32 @@ TEST_CASE("equal scores are ranked by their points, whatever order they were add
     CHECK(set[2].points == points[1]);
   }
 }
+
+TEST_CASE("a set reused across frames follows exemplars that change, and other parts") {
+  Model model = toy::model();
+  const Frame fr = frame_of(2);
+  DistanceTable table;
+  table.build(fr.points.data(), fr.points.size(), longest_seed_side(model));
+  const Cloud cloud{fr.points.data(), fr.points.size()};
+  auto fresh_score = [&](int part) {
+    CandidateSet set;
+    search_part(model, part, cloud, table, set);
+    REQUIRE(!set.empty());
+    return set[0].score;
+  };
+  CandidateSet reused;
+  search_part(model, 0, cloud, table, reused);
+  const double calibrated = reused[0].score;
+  // Every exemplar 20 mm off on one pair: the true placement now pays the full shape penalty.
+  const std::vector<std::vector<float>> kept = model.parts[0].shape_exemplars;
+  for (auto& e : model.parts[0].shape_exemplars) e[0] += 20.0f;
+  search_part(model, 0, cloud, table, reused);
+  CHECK(reused[0].score == doctest::Approx(fresh_score(0)));
+  CHECK(reused[0].score < calibrated - 0.5);
+  model.parts[0].shape_exemplars = kept;
+  search_part(model, 0, cloud, table, reused);
+  CHECK(reused[0].score == calibrated);
+  // The same set for another part of the same size.
+  search_part(model, 1, cloud, table, reused);
+  CHECK(reused[0].score == fresh_score(1));
+}

@@ -57,6 +57,7 @@ class CandidateSet {
     std::vector<std::uint64_t> triples;    ///< per candidate: its points on the current seed
     std::vector<Vec3> from, to;            ///< one placement's template and observed points
     std::vector<float> columns;            ///< the part's shape exemplars, by pair
+    std::vector<float> made_from;          ///< the exemplars `columns` holds, by exemplar
     std::vector<float> worst;              ///< per exemplar: largest difference from a candidate
   };
   Scratch scratch;
