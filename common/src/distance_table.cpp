@@ -7,6 +7,33 @@
 
 namespace mocap {
 
+namespace {
+
+/// The upper triangle of the distance matrix, row by row (the diagonal 0). Built twice: with
+/// AVX2 where the CPU has it (four distances per instruction instead of two) and for any x86-64;
+/// the loader picks one at start-up. Both make the same floats: the same operations in the same
+/// order, each rounded as IEEE requires, and no fused multiply-add. Not under a sanitizer: the
+/// loader runs the clone's resolver before the sanitizer's run-time is up, and with GCC's
+/// ThreadSanitizer every program then crashes at start.
+#if defined(__x86_64__) && defined(__GNUC__) && !defined(__clang__) && \
+    !defined(__SANITIZE_THREAD__) && !defined(__SANITIZE_ADDRESS__)
+__attribute__((target_clones("avx2", "default")))
+#endif
+void fill_rows(const double* xs, const double* ys, const double* zs, std::size_t count,
+               float* matrix) {
+  for (std::size_t i = 0; i < count; ++i) {
+    float* row = &matrix[i * count];
+    const double x = xs[i], y = ys[i], z = zs[i];
+    for (std::size_t j = i + 1; j < count; ++j) {
+      const double dx = xs[j] - x, dy = ys[j] - y, dz = zs[j] - z;
+      row[j] = static_cast<float>(std::sqrt(dx * dx + dy * dy + dz * dz));
+    }
+    row[i] = 0;
+  }
+}
+
+}  // namespace
+
 void DistanceTable::build(const Vec3* points, std::size_t count, double max_length_mm) {
   if (count > kMaxPoints) throw Error("a frame may hold at most 65535 points");
   count_ = count;
@@ -26,15 +53,7 @@ void DistanceTable::build(const Vec3* points, std::size_t count, double max_leng
     ys_[i] = points[i].y;
     zs_[i] = points[i].z;
   }
-  for (std::size_t i = 0; i < count; ++i) {
-    float* row = &matrix_[i * count];
-    const double x = xs_[i], y = ys_[i], z = zs_[i];
-    for (std::size_t j = i + 1; j < count; ++j) {
-      const double dx = xs_[j] - x, dy = ys_[j] - y, dz = zs_[j] - z;
-      row[j] = static_cast<float>(std::sqrt(dx * dx + dy * dy + dz * dz));
-    }
-    row[i] = 0;
-  }
+  fill_rows(xs_.data(), ys_.data(), zs_.data(), count, matrix_.data());
   // The range index: the pairs up to max_length by bucket (a counting sort over the matrix's
   // upper triangle; NaN compares false and stays out). Lengths are at most max_length, so their
   // bucket is below buckets_.
