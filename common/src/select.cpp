@@ -173,9 +173,10 @@ class Chooser {
     s_.pair_index.assign(parts * parts, -1);
     std::size_t used = 0;
     for (std::size_t a = 0; a < parts; ++a) {
+      if (!sets_[a] || sets_[a]->empty()) continue;
       for (std::size_t b = 0; b < parts; ++b) {
-        if (a == b || !sets_[a] || !sets_[b] || sets_[a]->empty() || sets_[b]->empty()) continue;
-        if (!model_.pair_linked[a * parts + b]) continue;
+        if (a == b || !model_.pair_linked[a * parts + b] || !sets_[b] || sets_[b]->empty())
+          continue;
         s_.pair_index[a * parts + b] = static_cast<int>(used);
         used += sets_[a]->size() * sets_[b]->size();
       }
@@ -257,10 +258,11 @@ constexpr double kElementScaleMm = 20.0;
 constexpr double kAmbiguousCost = 0.5;
 constexpr double kElementAmbiguousCost = 1.0;
 
-/// Cost of giving marker `m` the position `at`: the mean normalised deviation from the middle of
-/// every link range to a labeled marker; kBroken if a range is broken, kUnchecked if no link
-/// marker is labeled yet (callers place nothing through links that cannot be checked).
-double link_cost(const Model& model, const Labeling& out, int m, const Vec3& at) {
+/// The link ranges from marker `m` at `at` to labeled markers: kBroken if one is broken; else,
+/// with kCost, the mean normalised deviation from the middle of the ranges, kUnchecked if none
+/// could be checked; without kCost, 0.
+template <bool kCost>
+double check_links(const Model& model, const Labeling& out, int m, const Vec3& at) {
   double cost = 0;
   int checked = 0;
   for (int ri : model.marker_ranges[uz(m)]) {
@@ -268,11 +270,25 @@ double link_cost(const Model& model, const Labeling& out, int m, const Vec3& at)
     if (!labeled(out.markers[uz(r.b)])) continue;
     const double d = distance(at, out.markers[uz(r.b)].position);
     if (!(d >= r.min_mm && d <= r.max_mm)) return kBroken;
-    const double mid = 0.5 * (r.min_mm + r.max_mm), half = 0.5 * (r.max_mm - r.min_mm);
-    cost += std::abs(d - mid) / std::max(half, 1.0);
-    ++checked;
+    if constexpr (kCost) {
+      const double mid = 0.5 * (r.min_mm + r.max_mm), half = 0.5 * (r.max_mm - r.min_mm);
+      cost += std::abs(d - mid) / std::max(half, 1.0);
+      ++checked;
+    }
   }
-  return checked ? cost / checked : kUnchecked;
+  if constexpr (kCost) return checked ? cost / checked : kUnchecked;
+  return 0;
+}
+
+/// Cost of giving marker `m` the position `at` (see check_links): callers place nothing
+/// through links that cannot be checked.
+double link_cost(const Model& model, const Labeling& out, int m, const Vec3& at) {
+  return check_links<true>(model, out, m, at);
+}
+
+/// Whether giving marker `m` the position `at` breaks a link range to a labeled marker.
+bool breaks_link(const Model& model, const Labeling& out, int m, const Vec3& at) {
+  return check_links<false>(model, out, m, at) == kBroken;
 }
 
 /// Places a loose group (1 or 2 markers) on unused points through its links.
@@ -571,7 +587,7 @@ void place_partial(const Model& model, const Cloud& cloud, int part_index, const
     for (std::size_t i = 0; i < cloud.size; ++i) {
       const double d2 = squared_distance(cloud.points[i], at);
       if (s.owner[i] < 0 && d2 < near_d2 &&
-          link_cost(model, out, part.markers[slot], cloud.points[i]) != kBroken) {
+          !breaks_link(model, out, part.markers[slot], cloud.points[i])) {
         near_d2 = d2;
         near = static_cast<int>(i);
       }
@@ -596,7 +612,7 @@ double final_link_penalty(const Model& model, const Labeling& out, std::size_t p
                           const Candidate& c) {
   const Part& part = model.parts[p];
   for (std::size_t slot = 0; slot < part.size(); ++slot) {
-    if (link_cost(model, out, part.markers[slot], c.positions[slot]) == kBroken) return INFINITY;
+    if (breaks_link(model, out, part.markers[slot], c.positions[slot])) return INFINITY;
   }
   double penalty = 0;
   for (const auto& link : part.links) {
