@@ -352,15 +352,10 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
   for (std::size_t k = 0; k < seeds; ++k) {
     if (complete()) break;
     const SeedTriangle& seed = part.seeds[k];
-    const double dab = part.dist(seed.a, seed.b), tab = part.tol(seed.a, seed.b);
-    const double dac = part.dist(seed.a, seed.c), tac = part.tol(seed.a, seed.c);
-    const double dbc = part.dist(seed.b, seed.c), tbc = part.tol(seed.b, seed.c);
     const auto sa = static_cast<std::size_t>(seed.a), sb = static_cast<std::size_t>(seed.b),
                sc = static_cast<std::size_t>(seed.c);
     const Vec3 seed_vertices[3] = {part.shape[sa], part.shape[sb], part.shape[sc]};
     const TriangleTemplate seed_shape = prepare_triangle(seed_vertices);
-    const auto fac = static_cast<float>(dac), ftac = static_cast<float>(tac);
-    const auto fbc = static_cast<float>(dbc), ftbc = static_cast<float>(tbc);
     // Each candidate's points on this seed's vertices, to skip triangles already placed.
     scratch.triples.clear();
     for (std::size_t i = 0; i < out.size(); ++i) {
@@ -395,29 +390,78 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
       scratch.tight.push_back(is_tight ? 1 : 0);
       scratch.triples.push_back(triple);
     };
-    // Third vertices: the points at the a-c length from a (from the table's range index, as a
-    // list per point), checked against the b-c length. Where the index does not reach that far,
-    // a pass over the two rows. The same tests in float as a pass over the rows would make.
-    const bool indexed = dac + tac + kIndexSlackMm <= table.max_length();
-    if (indexed) index_neighbours(table, cloud.size, dac - tac, dac + tac, fac, ftac, scratch);
-    table.for_each_in_range(dab - tab, dab + tab, [&](const DistanceTable::Pair& pr) {
-      // The order of the tries does not matter: sort_and_trim() ranks on a total order.
-      if (indexed) {
-        const std::uint16_t* nb = scratch.neighbours.data();
-        for (std::uint32_t h = scratch.start[pr.i]; h < scratch.start[pr.i + 1u]; ++h) {
-          if (std::abs(table.at(pr.j, nb[h]) - fbc) <= ftbc) try_triangle(pr.i, pr.j, nb[h], false);
-        }
-        for (std::uint32_t h = scratch.start[pr.j]; h < scratch.start[pr.j + 1u]; ++h) {
-          if (std::abs(table.at(pr.i, nb[h]) - fbc) <= ftbc) try_triangle(pr.j, pr.i, nb[h], false);
-        }
-      } else {
-        for (std::size_t r = 0; r < cloud.size; ++r) {
-          const float x = table.at(pr.i, r), y = table.at(pr.j, r);
-          const int third = static_cast<int>(r);
-          if (std::abs(x - fac) <= ftac && std::abs(y - fbc) <= ftbc)
-            try_triangle(pr.i, pr.j, third, false);
-          if (std::abs(y - fac) <= ftac && std::abs(x - fbc) <= ftbc)
-            try_triangle(pr.j, pr.i, third, false);
+    // The seed's sides, each a pair of its vertices (0, 1, 2 for a, b, c). A side matches a
+    // length when |length - distance| <= tolerance, in float as the table holds lengths.
+    struct Side {
+      int u = 0, v = 0;     ///< its ends, as vertices 0, 1, 2 of the seed
+      double d = 0, t = 0;  ///< template distance and tolerance
+      float length = 0, tol = 0;
+      double lo() const { return d - t - kIndexSlackMm; }  ///< range query, widened for rounding
+      double hi() const { return d + t + kIndexSlackMm; }
+    };
+    const int corner[3] = {seed.a, seed.b, seed.c};
+    const int ends[3][2] = {{0, 1}, {0, 2}, {1, 2}};
+    Side sides[3];
+    std::size_t pairs_at[3];
+    for (int e = 0; e < 3; ++e) {
+      Side& side = sides[e];
+      side.u = ends[e][0];
+      side.v = ends[e][1];
+      side.d = part.dist(corner[side.u], corner[side.v]);
+      side.t = part.tol(corner[side.u], corner[side.v]);
+      side.length = static_cast<float>(side.d);
+      side.tol = static_cast<float>(side.t);
+      pairs_at[e] = table.count_in_range(side.lo(), side.hi());
+    }
+    // The side with the fewest pairs of that length is walked, the next fewest gives each pair
+    // its third vertices (a list per point from the range index), and the third side checks them:
+    // the same triangles in any case, found with the least work. The two chosen sides share a
+    // vertex, `first`; `second` ends the walked side, `third` the listed one.
+    int walk = 0;
+    for (int e = 1; e < 3; ++e) {
+      if (pairs_at[e] < pairs_at[walk]) walk = e;
+    }
+    int list = walk == 0 ? 1 : 0;
+    for (int e = 0; e < 3; ++e) {
+      if (e != walk && pairs_at[e] < pairs_at[list]) list = e;
+    }
+    const Side& walked = sides[walk];
+    const Side& listed = sides[list];
+    const Side& checked = sides[3 - walk - list];
+    const int first = walked.u == listed.u || walked.u == listed.v ? walked.u : walked.v;
+    const int second = walked.u == first ? walked.v : walked.u;
+    const int third = listed.u == first ? listed.v : listed.u;
+    auto try_roles = [&](int at_first, int at_second, int at_third) {
+      int t[3];
+      t[first] = at_first;
+      t[second] = at_second;
+      t[third] = at_third;
+      try_triangle(t[0], t[1], t[2], false);
+    };
+    // Where the index does not reach the listed side's length, a pass over the two rows.
+    const bool indexed = listed.hi() <= table.max_length();
+    if (indexed) {
+      index_neighbours(table, cloud.size, listed.d - listed.t, listed.d + listed.t, listed.length,
+                       listed.tol, scratch);
+    }
+    table.for_each_in_range(walked.lo(), walked.hi(), [&](const DistanceTable::Pair& pr) {
+      if (std::abs(pr.length - walked.length) > walked.tol) return;
+      // Both ways round; the order of the tries does not matter: sort_and_trim() ranks on a
+      // total order.
+      for (int way = 0; way < 2; ++way) {
+        const std::uint16_t x = way == 0 ? pr.i : pr.j, y = way == 0 ? pr.j : pr.i;
+        if (indexed) {
+          const std::uint16_t* nb = scratch.neighbours.data();
+          for (std::uint32_t h = scratch.start[x]; h < scratch.start[x + 1u]; ++h) {
+            if (std::abs(table.at(y, nb[h]) - checked.length) <= checked.tol)
+              try_roles(x, y, nb[h]);
+          }
+        } else {
+          for (std::size_t r = 0; r < cloud.size; ++r) {
+            if (std::abs(table.at(x, r) - listed.length) <= listed.tol &&
+                std::abs(table.at(y, r) - checked.length) <= checked.tol)
+              try_roles(x, y, static_cast<int>(r));
+          }
         }
       }
     });

@@ -28,7 +28,17 @@ TEST_CASE("range queries return exactly the pairs in range") {
       }
     }
     CHECK(got == want);
+    // The count is of whole buckets: every pair visited, and no more than the query scans.
+    std::size_t scanned = 0;
+    table.for_each_in_range(0, 1000, [&](const DistanceTable::Pair& p) {
+      const auto bucket = [](double v) { return static_cast<long>(v / DistanceTable::kBucketMm); };
+      if (bucket(p.length) >= bucket(lo) && bucket(p.length) <= bucket(hi)) ++scanned;
+    });
+    CHECK(table.count_in_range(lo, hi) >= want.size());
+    CHECK(table.count_in_range(lo, hi) == scanned);
   }
+  CHECK(table.count_in_range(-20, -10) == 0);
+  CHECK(table.count_in_range(1001, 2000) == 0);
   CHECK(table.at(3, 5) == doctest::Approx(distance(pts[3], pts[5])));
   // One stored triangle, read either way round; the same float as a distance of the two points.
   for (std::size_t i = 0; i < pts.size(); ++i) {

@@ -42,6 +42,13 @@ class DistanceTable {
     }
   }
 
+  /// How many pairs for_each_in_range(lo, hi) visits (whole buckets: at least those in range).
+  std::size_t count_in_range(double lo, double hi) const {
+    if (hi < 0 || lo > max_length_) return 0;
+    const std::size_t b0 = bucket_of(lo < 0 ? 0 : lo), b1 = bucket_of(hi);
+    return starts_[b1 + 1] - starts_[b0];
+  }
+
   /// Calls f(i) for every point that may lie within `radius` of `at` (a superset: points of
   /// the grid cells the sphere touches; each at most once per cell, possibly more often if two
   /// cells share a hash slot). NaN points are never visited; nothing for a non-finite `at`.
