@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <utility>
 #include <vector>
 
 #include "mocap/geometry.hpp"
@@ -34,19 +35,17 @@ class DistanceTable {
   /// bucket; the caller filters exactly (the bounds are widened to whole buckets).
   template <typename F>
   void for_each_in_range(double lo, double hi, F&& f) const {
-    if (hi < 0 || lo > max_length_) return;
-    const std::size_t b0 = bucket_of(lo < 0 ? 0 : lo), b1 = bucket_of(hi);
-    for (std::size_t k = starts_[b0]; k < starts_[b1 + 1]; ++k) {
+    const auto [first, last] = span_of(lo, hi);
+    for (std::size_t k = first; k < last; ++k) {
       const Pair& p = pairs_[k];
       if (p.length >= lo && p.length <= hi) f(p);
     }
   }
 
-  /// How many pairs for_each_in_range(lo, hi) visits (whole buckets: at least those in range).
+  /// How many pairs for_each_in_range(lo, hi) scans (whole buckets: at least those in range).
   std::size_t count_in_range(double lo, double hi) const {
-    if (hi < 0 || lo > max_length_) return 0;
-    const std::size_t b0 = bucket_of(lo < 0 ? 0 : lo), b1 = bucket_of(hi);
-    return starts_[b1 + 1] - starts_[b0];
+    const auto [first, last] = span_of(lo, hi);
+    return last - first;
   }
 
   /// Calls f(i) for every point that may lie within `radius` of `at` (a superset: points of
@@ -80,6 +79,12 @@ class DistanceTable {
   static constexpr std::size_t kMaxPoints = 65535;
 
  private:
+  /// Offsets [first, last) into pairs_ of the whole buckets that hold lengths in [lo, hi].
+  std::pair<std::size_t, std::size_t> span_of(double lo, double hi) const {
+    if (hi < 0 || lo > max_length_) return {0, 0};
+    const std::size_t b0 = bucket_of(lo < 0 ? 0 : lo), b1 = bucket_of(hi);
+    return {starts_[b0], starts_[b1 + 1]};
+  }
   std::size_t bucket_of(double length) const {
     const auto b = static_cast<std::size_t>(length * (1 / kBucketMm));
     return b < buckets_ ? b : buckets_ - 1;
