@@ -3,6 +3,10 @@
 #include <algorithm>
 #include <cmath>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 #include "mocap/error.hpp"
 
 namespace mocap {
@@ -30,6 +34,23 @@ void fill_rows(const double* xs, const double* ys, const double* zs, std::size_t
     }
     row[i] = 0;
   }
+}
+
+constexpr std::size_t kBlock = 8;
+
+/// Whether any of the kBlock floats at `v` is <= `limit` (NaN is not).
+bool any_at_most(const float* v, float limit) {
+#if defined(__SSE2__)
+  // Two compares of four and one mask; the loop below is not vectorised by the compiler.
+  const __m128 l = _mm_set1_ps(limit);
+  const __m128 m =
+      _mm_or_ps(_mm_cmple_ps(_mm_loadu_ps(v), l), _mm_cmple_ps(_mm_loadu_ps(v + 4), l));
+  return _mm_movemask_ps(m) != 0;
+#else
+  bool any = false;
+  for (std::size_t k = 0; k < kBlock; ++k) any |= v[k] <= limit;
+  return any;
+#endif
 }
 
 }  // namespace
@@ -62,15 +83,22 @@ void DistanceTable::build(const Vec3* points, std::size_t count, double max_leng
   starts_.assign(buckets_ + 1, 0);
   scratch_.resize(count * (count - (count > 0 ? 1 : 0)) / 2);
   std::size_t indexed = 0;
+  auto take = [&](const float* row, std::size_t i, std::size_t j) {
+    if (row[j] <= max_length) {
+      scratch_[indexed++] = {row[j], static_cast<std::uint16_t>(i), static_cast<std::uint16_t>(j)};
+      ++starts_[static_cast<std::uint32_t>(row[j] * per_mm) + 1];
+    }
+  };
+  // In a large cloud most pairs are longer than any seed side: eight at a time are passed over
+  // when none is short enough.
   for (std::size_t i = 0; i < count; ++i) {
     const float* row = &matrix_[i * count];
-    for (std::size_t j = i + 1; j < count; ++j) {
-      if (row[j] <= max_length) {
-        scratch_[indexed++] = {row[j], static_cast<std::uint16_t>(i),
-                               static_cast<std::uint16_t>(j)};
-        ++starts_[static_cast<std::uint32_t>(row[j] * per_mm) + 1];
-      }
+    std::size_t j = i + 1;
+    for (; j + kBlock <= count; j += kBlock) {
+      if (!any_at_most(row + j, max_length)) continue;
+      for (std::size_t k = 0; k < kBlock; ++k) take(row, i, j + k);
     }
+    for (; j < count; ++j) take(row, i, j);
   }
   for (std::size_t b = 0; b < buckets_; ++b) starts_[b + 1] += starts_[b];
   pairs_.resize(indexed);

@@ -50,6 +50,30 @@ TEST_CASE("range queries return exactly the pairs in range") {
   }
 }
 
+TEST_CASE("a sparse cloud indexes every short pair, however the rows fall in blocks") {
+  // Most pairs are longer than the index reaches, so most blocks of a row are passed over; the
+  // row lengths are not multiples of the block.
+  std::mt19937 rng(4);
+  std::uniform_real_distribution<double> u(-3000, 3000);
+  for (const std::size_t count : {9u, 17u, 203u}) {
+    std::vector<Vec3> pts(count);
+    for (auto& p : pts) p = {u(rng), u(rng), u(rng)};
+    // Clusters, so that there are short pairs at every place in the rows.
+    for (std::size_t k = 1; k < count; k += 5) pts[k] = pts[k - 1] + Vec3{40, -30, 20};
+    DistanceTable table;
+    table.build(pts.data(), count, 150);
+    std::set<std::pair<int, int>> got, want;
+    table.for_each_in_range(0, 150, [&](const DistanceTable::Pair& p) { got.insert({p.i, p.j}); });
+    for (std::size_t i = 0; i < count; ++i) {
+      for (std::size_t j = i + 1; j < count; ++j) {
+        if (table.at(i, j) <= 150) want.insert({static_cast<int>(i), static_cast<int>(j)});
+      }
+    }
+    CHECK(!want.empty());
+    CHECK(got == want);
+  }
+}
+
 TEST_CASE("rebuilding with fewer points reuses the table") {
   DistanceTable table;
   std::vector<Vec3> pts = {{0, 0, 0}, {10, 0, 0}, {0, 20, 0}};
@@ -70,10 +94,16 @@ TEST_CASE("near queries visit every point within the radius, never a NaN one") {
   for (auto& p : pts) p = {u(rng), u(rng), u(rng)};
   pts[11] = nan_vec();
   pts[12] = {1e12, -1e12, 0};  // far away: shares the outermost cells
+  // On cell boundaries (multiples of the cell), either side of zero, and just off them.
+  for (int k = 0; k < 40; ++k) {
+    const double c = DistanceTable::kCellMm * (k % 9 - 4);
+    pts[static_cast<std::size_t>(20 + k)] = {c, -c, c + (k % 3 - 1) * 1e-9};
+  }
   DistanceTable table;
   table.build(pts.data(), pts.size(), 100);
-  for (int q = 0; q < 200; ++q) {
-    const Vec3 at{u(rng), u(rng), u(rng)};
+  for (int q = 0; q < 240; ++q) {
+    // Some queries centred on the boundary points themselves.
+    const Vec3 at = q < 200 ? Vec3{u(rng), u(rng), u(rng)} : pts[static_cast<std::size_t>(q - 180)];
     const double radius = q % 2 ? 12.0 : 90.0;
     std::set<int> got;
     table.for_each_near(at, radius, [&](std::uint32_t i) { got.insert(static_cast<int>(i)); });

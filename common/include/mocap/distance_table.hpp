@@ -1,5 +1,6 @@
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <utility>
@@ -91,12 +92,12 @@ class DistanceTable {
   }
 
   static long cell_of(double v) {
-    // Far-away coordinates share the outermost cells (still a superset). The floor by hand:
-    // std::floor is a library call without SSE4.1, and this runs for every look-up.
-    double c = v * (1 / kCellMm);
-    c = c < -1e9 ? -1e9 : (c > 1e9 ? 1e9 : c);
-    const auto t = static_cast<long>(c);
-    return t - (c < static_cast<double>(t) ? 1 : 0);
+    // Monotone in v, which is all the grid needs: a point's cell and a query's range of cells
+    // come from this one function, so a point inside the query's box is in a cell it visits.
+    // Far-away coordinates share the outermost cells; shifted to be non-negative, the
+    // truncation is the floor. No branch and no library call: this runs for every look-up.
+    constexpr double kLimit = 1e9;
+    return static_cast<long>(std::min(std::max(v * (1 / kCellMm), -kLimit), kLimit) + kLimit);
   }
   std::size_t slot_of(long x, long y, long z) const {
     const auto h = static_cast<std::uint64_t>(x) * 0x9E3779B97F4A7C15ull ^
