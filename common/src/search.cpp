@@ -287,34 +287,39 @@ std::uint64_t triple_key(int p, int q, int r) {
 }
 
 /// Per point, the points whose distance d from it has |d - length| <= tol (float, as the table
-/// holds it), as lists in scratch.start / scratch.neighbours.
+/// holds it), as lists in scratch.head / scratch.next / scratch.neighbours. Linked lists cost
+/// one fill of the heads and two entries a pair; offsets by point would cost passes over every
+/// point, and a large cloud has many more points than pairs at one length.
 void index_neighbours(const DistanceTable& table, std::size_t points, double lo, double hi,
                       float length, float tol, CandidateSet::Scratch& scratch) {
-  auto& pairs = scratch.pairs;
-  pairs.clear();
-  make_room(pairs, 8 * points);
+  auto& head = scratch.head;
+  auto& next = scratch.next;
+  auto& nb = scratch.neighbours;
+  make_room(head, points);
+  head.assign(points, CandidateSet::Scratch::kNoEntry);
+  // Sized for every pair the range holds, so that entries are written without a check (and
+  // with room to spare from the first frame, as the count varies from frame to frame).
+  const std::size_t at_most = 2 * table.count_in_range(lo - kIndexSlackMm, hi + kIndexSlackMm);
+  if (next.size() < at_most) {
+    make_room(next, std::max(at_most, 8 * points));
+    make_room(nb, std::max(at_most, 8 * points));
+    next.resize(at_most);
+    nb.resize(at_most);
+  }
+  std::uint32_t* next_of = next.data();
+  std::uint16_t* point_of = nb.data();
+  std::uint32_t entries = 0;
+  auto link = [&](std::uint16_t from, std::uint16_t to) {
+    next_of[entries] = head[from];
+    point_of[entries] = to;
+    head[from] = entries++;
+  };
   table.for_each_in_range(lo - kIndexSlackMm, hi + kIndexSlackMm,
                           [&](const DistanceTable::Pair& p) {
-                            if (std::abs(p.length - length) <= tol) pairs.push_back(p);
+                            if (std::abs(p.length - length) > tol) return;
+                            link(p.i, p.j);
+                            link(p.j, p.i);
                           });
-  auto& start = scratch.start;
-  make_room(start, points + 1);
-  start.assign(points + 1, 0);
-  for (const auto& p : pairs) {
-    ++start[p.i + 1u];
-    ++start[p.j + 1u];
-  }
-  for (std::size_t i = 0; i < points; ++i) start[i + 1] += start[i];
-  auto& nb = scratch.neighbours;
-  make_room(nb, std::max(2 * pairs.size(), 8 * points));
-  nb.resize(2 * pairs.size());
-  // Placing through a running cursor per point; start is restored afterwards.
-  for (const auto& p : pairs) {
-    nb[start[p.i]++] = p.j;
-    nb[start[p.j]++] = p.i;
-  }
-  for (std::size_t i = points; i > 0; --i) start[i] = start[i - 1];
-  start[0] = 0;
 }
 
 }  // namespace
@@ -452,7 +457,9 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
         const std::uint16_t x = way == 0 ? pr.i : pr.j, y = way == 0 ? pr.j : pr.i;
         if (indexed) {
           const std::uint16_t* nb = scratch.neighbours.data();
-          for (std::uint32_t h = scratch.start[x]; h < scratch.start[x + 1u]; ++h) {
+          const std::uint32_t* next = scratch.next.data();
+          for (std::uint32_t h = scratch.head[x]; h != CandidateSet::Scratch::kNoEntry;
+               h = next[h]) {
             if (std::abs(table.at(y, nb[h]) - checked.length) <= checked.tol)
               try_roles(x, y, nb[h]);
           }

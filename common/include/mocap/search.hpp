@@ -48,9 +48,11 @@ class CandidateSet {
 
   /// Buffers search_part() reuses from frame to frame, so that a steady stream allocates nothing.
   struct Scratch {
-    std::vector<std::uint32_t> start;       ///< per point + 1: offsets into `neighbours`
-    std::vector<std::uint16_t> neighbours;  ///< per point: points at one seed side's length
-    std::vector<DistanceTable::Pair> pairs;
+    /// Per point, the points at one seed side's length, as linked lists: head[point] is the
+    /// first entry (kNoEntry if none), next[entry] the one after, neighbours[entry] the point.
+    std::vector<std::uint32_t> head, next;
+    std::vector<std::uint16_t> neighbours;
+    static constexpr std::uint32_t kNoEntry = 0xFFFFFFFFu;
     std::vector<std::uint64_t> keys;       ///< per candidate: hash of its points
     std::vector<char> tight;               ///< per candidate: all markers but one fit closely
     std::vector<std::array<int, 3>> bare;  ///< triangles of one seed that found no other marker
