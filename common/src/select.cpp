@@ -691,6 +691,16 @@ void select(const Model& model, const Cloud& cloud, const std::vector<const Cand
   const bool hint =
       options.use_hint && previous && previous->markers.size() == model.marker_count();
 
+  // Where the hint puts each marker, worked out once for every candidate that holds it.
+  if (hint) {
+    make_room(scratch.predicted, model.marker_count());
+    make_room(scratch.predictable, model.marker_count());
+    scratch.predicted.resize(model.marker_count());
+    scratch.predictable.resize(model.marker_count());
+    for (std::size_t m = 0; m < model.marker_count(); ++m) {
+      scratch.predictable[m] = predict(*previous, static_cast<int>(m), scratch.predicted[m]);
+    }
+  }
   // Scores with the small continuity bonus of the hint.
   auto& scores = scratch.scores;
   scores.resize(model.parts.size());
@@ -704,9 +714,9 @@ void select(const Model& model, const Cloud& cloud, const std::vector<const Cand
       double score = c.score;
       if (hint) {
         for (std::size_t slot = 0; slot < part.size(); ++slot) {
-          Vec3 expected;
-          if (c.points[slot] >= 0 && predict(*previous, part.markers[slot], expected) &&
-              distance(expected, c.positions[slot]) < part.radius[slot]) {
+          const auto m = uz(part.markers[slot]);
+          if (c.points[slot] >= 0 && scratch.predictable[m] &&
+              distance(scratch.predicted[m], c.positions[slot]) < part.radius[slot]) {
             score += options.hint_bonus;
           }
         }

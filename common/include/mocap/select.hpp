@@ -23,6 +23,8 @@ struct SelectScratch {
   std::vector<double> pair_terms;           ///< per linked part pair: candidates x candidates
   std::vector<double> loose_cost;           ///< slots x points, for loose groups
   std::vector<double> owner_fit;            ///< per point: misfit of the part that holds it
+  std::vector<Vec3> predicted;              ///< per marker: where the hint puts it this frame
+  std::vector<char> predictable;            ///< per marker: whether the hint predicts it
 };
 
 /// Chooses one candidate or none per part: no point used twice, every link distance between
