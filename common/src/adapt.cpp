@@ -95,6 +95,7 @@ void learn(const Part& calibrated, Part& adapted, const Candidate& c, const Adap
       adapted.tolerance[i * n + j] = adapted.tolerance[j * n + i] = 0.5 * (hi - lo);
     }
   }
+  touch_shapes(adapted);
 }
 
 }  // namespace
@@ -301,6 +302,7 @@ void Adaptation::apply(const ShapeSnapshot& snapshot) {
         part.shape_exemplars.insert(part.shape_exemplars.begin(), std::move(e));
       }
     }
+    touch_shapes(part);
   }
   changed_ = true;
   ++applied_;

@@ -1,6 +1,7 @@
 #include "mocap/model.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <fstream>
 #include <map>
@@ -113,6 +114,12 @@ void index_seeds(Part& part) {
 
 }  // namespace
 
+void touch_shapes(Part& part) {
+  // Process-wide, so that parts of different models never share a stamp.
+  static std::atomic<std::uint64_t> last{0};
+  part.shapes_stamp = ++last;
+}
+
 void Model::index() {
   marker_part.assign(markers.size(), -1);
   marker_slot.assign(markers.size(), -1);
@@ -131,6 +138,7 @@ void Model::index() {
   for (std::size_t p = 0; p < n; ++p) {
     Part& part = parts[p];
     index_seeds(part);
+    touch_shapes(part);
     for (std::size_t k = 0; k < part.links.size(); ++k) {
       PartLink& link = part.links[k];
       link.other_part = marker_part[static_cast<std::size_t>(link.marker)];

@@ -93,8 +93,9 @@ constexpr double kShapePenaltyCap = 1.0;
 
 /// The part's shape exemplars by pair, as scratch.columns[pair * exemplars + e], so that the
 /// distance to every exemplar is one loop over contiguous floats. Exemplars change between
-/// frames (with adaptation, the run-time one every few frames), so each is compared with the copy
-/// the columns were made from, and only those that differ are written again.
+/// frames (with adaptation, the run-time one every few frames): unless the part's stamp says the
+/// columns were made from these very exemplars, each is compared with the copy the columns were
+/// made from, and only those that differ are written again.
 void gather_exemplars(const Part& part, CandidateSet::Scratch& scratch) {
   const std::size_t shapes = part.shape_exemplars.size();
   const std::size_t pairs = part.size() * (part.size() - 1) / 2;
@@ -109,6 +110,9 @@ void gather_exemplars(const Part& part, CandidateSet::Scratch& scratch) {
     scratch.columns.resize(shapes * pairs);
     scratch.worst.resize(shapes);
   }
+  // The stamp spares reading the exemplars (scattered on the heap, and cold by now).
+  if (!all && part.shapes_stamp != 0 && part.shapes_stamp == scratch.made_from_stamp) return;
+  scratch.made_from_stamp = part.shapes_stamp;
   for (std::size_t e = 0; e < shapes; ++e) {
     const float* shape = part.shape_exemplars[e].data();
     float* copy = &scratch.made_from[e * pairs];

@@ -145,15 +145,28 @@ TEST_CASE("snapshots take effect at their frame, the same in every copy of the s
   SelectScratch scratch;
   Labeling labeling;
   for (auto& s : sets) ptrs.push_back(&s);
-  std::size_t snapshots = 0;
+  std::size_t snapshots = 0, applied = 0;
+  std::vector<std::uint64_t> stamps;
   for (std::uint64_t f = 0; f < t.frame_count(); ++f) {
     perturber.apply(t, f, frame);
     const Model& active = learner.model_for(f);
+    // The shapes a snapshot brings in get new stamps (what a reused search set goes by).
+    std::vector<std::uint64_t> now;
+    for (const Part& part : active.parts) now.push_back(part.shapes_stamp);
+    if (learner.applied() != applied) CHECK(now != stamps);
+    if (learner.applied() == applied && f > 0) CHECK(now == stamps);
+    applied = learner.applied();
+    stamps = now;
     CHECK(follower.model_for(f).parts[0].distance == active.parts[0].distance);
     const Cloud cloud{frame.points.data(), frame.points.size()};
     table.build(frame.points.data(), frame.points.size(), longest_seed_side(active));
     for (std::size_t p = 0; p < sets.size(); ++p) {
       search_part(active, static_cast<int>(p), cloud, table, sets[p]);
+      // A set kept from frame to frame, as a searcher keeps it, scores as a new one does.
+      CandidateSet fresh;
+      search_part(active, static_cast<int>(p), cloud, table, fresh);
+      REQUIRE(fresh.size() == sets[p].size());
+      for (std::size_t i = 0; i < fresh.size(); ++i) CHECK(fresh[i].score == sets[p][i].score);
     }
     select(active, cloud, ptrs, nullptr, labeling, scratch);
     if (const ShapeSnapshot* s = learner.learn(f, labeling, ptrs)) {

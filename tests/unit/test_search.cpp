@@ -157,10 +157,21 @@ TEST_CASE("a set reused across frames follows exemplars that change, and other p
   const double calibrated = reused[0].score;
   // Every exemplar 20 mm off on one pair: the true placement now pays the full shape penalty.
   const std::vector<std::vector<float>> kept = model.parts[0].shape_exemplars;
+  // Whatever writes exemplars gives them a new stamp; unchanged stamps are not read again.
   for (auto& e : model.parts[0].shape_exemplars) e[0] += 20.0f;
+  touch_shapes(model.parts[0]);
   search_part(model, 0, cloud, table, reused);
   CHECK(reused[0].score == doctest::Approx(fresh_score(0)));
   CHECK(reused[0].score < calibrated - 0.5);
+  model.parts[0].shape_exemplars = kept;
+  touch_shapes(model.parts[0]);
+  search_part(model, 0, cloud, table, reused);
+  CHECK(reused[0].score == calibrated);
+  // A part whose stamp is not known (0) has its exemplars compared on every search.
+  model.parts[0].shapes_stamp = 0;
+  for (auto& e : model.parts[0].shape_exemplars) e[0] += 20.0f;
+  search_part(model, 0, cloud, table, reused);
+  CHECK(reused[0].score == doctest::Approx(fresh_score(0)));
   model.parts[0].shape_exemplars = kept;
   search_part(model, 0, cloud, table, reused);
   CHECK(reused[0].score == calibrated);

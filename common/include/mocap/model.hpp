@@ -42,6 +42,11 @@ struct Part {
   /// each as its pairwise distances in pair_index() order: a part that is not quite rigid (a
   /// forearm that pronates, a foot whose toes bend) is compared with the nearest of them.
   std::vector<std::vector<float>> shape_exemplars;
+  /// Changes whenever shape_exemplars do: whatever writes them calls touch_shapes(). Two parts
+  /// with the same stamp, other than 0, hold the same exemplars (a copy keeps its original's),
+  /// so what a search made from a part's exemplars is known to be current without reading
+  /// them again. 0: not known, read them.
+  std::uint64_t shapes_stamp = 0;
 
   /// Index of the pair (i, j), i != j, in a shape exemplar.
   std::size_t pair_index(std::size_t i, std::size_t j) const {
@@ -58,6 +63,9 @@ struct Part {
     return tolerance[static_cast<std::size_t>(i) * size() + static_cast<std::size_t>(j)];
   }
 };
+
+/// Gives the part's shape exemplars a new stamp, one no other part holds; call after writing them.
+void touch_shapes(Part& part);
 
 /// Distance range between two markers of different parts (both directions of every link).
 struct LinkRange {
@@ -100,7 +108,8 @@ struct Model {
   int find_part(const std::string& name) const;
   PartsSpec parts_spec() const;
 
-  /// Derived tables (slots, seeds, link indices); call after editing parts or links.
+  /// Derived tables (slots, seeds, link indices) and new shape stamps; call after editing parts
+  /// or links.
   void index();
 };
 

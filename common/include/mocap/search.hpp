@@ -60,6 +60,7 @@ class CandidateSet {
     std::vector<Vec3> from, to;            ///< one placement's template and observed points
     std::vector<float> columns;            ///< the part's shape exemplars, by pair
     std::vector<float> made_from;          ///< the exemplars `columns` holds, by exemplar
+    std::uint64_t made_from_stamp = 0;     ///< their part's shapes_stamp
     std::vector<float> worst;              ///< per exemplar: largest difference from a candidate
   };
   Scratch scratch;
