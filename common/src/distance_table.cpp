@@ -83,11 +83,17 @@ void DistanceTable::build(const Vec3* points, std::size_t count, double max_leng
   starts_.assign(buckets_ + 1, 0);
   scratch_.resize(count * (count - (count > 0 ? 1 : 0)) / 2);
   std::size_t indexed = 0;
+  // Without a branch (whether a pair is short enough follows no pattern): every pair is written
+  // at the cursor, which moves on only for one in range; one out of range is counted in
+  // starts_[0], cleared below. NaN is out of range, and its bucket is worked out from max_length.
   auto take = [&](const float* row, std::size_t i, std::size_t j) {
-    if (row[j] <= max_length) {
-      scratch_[indexed++] = {row[j], static_cast<std::uint16_t>(i), static_cast<std::uint16_t>(j)};
-      ++starts_[static_cast<std::uint32_t>(row[j] * per_mm) + 1];
-    }
+    const float length = row[j];
+    const bool in = length <= max_length;
+    scratch_[indexed] = {length, static_cast<std::uint16_t>(i), static_cast<std::uint16_t>(j)};
+    indexed += in ? 1 : 0;
+    const float bucketed = length < max_length ? length : max_length;
+    const auto bucket = static_cast<std::uint32_t>(bucketed * per_mm) + 1;
+    ++starts_[bucket * static_cast<std::uint32_t>(in)];
   };
   // In a large cloud most pairs are longer than any seed side: eight at a time are passed over
   // when none is short enough.
@@ -100,6 +106,7 @@ void DistanceTable::build(const Vec3* points, std::size_t count, double max_leng
     }
     for (; j < count; ++j) take(row, i, j);
   }
+  starts_[0] = 0;
   for (std::size_t b = 0; b < buckets_; ++b) starts_[b + 1] += starts_[b];
   pairs_.resize(indexed);
   // Placing through a running cursor per bucket; starts_ is restored afterwards.
