@@ -171,16 +171,23 @@ class Chooser {
   void build_pair_terms() {
     const std::size_t parts = model_.parts.size();
     s_.pair_index.assign(parts * parts, -1);
+    // Per part, the linked parts with candidates (what pair_cost() runs over), in part order.
+    make_room(s_.linked, parts * parts);
+    s_.linked.clear();
+    s_.linked_start.assign(parts + 1, 0);
     std::size_t used = 0;
     for (std::size_t a = 0; a < parts; ++a) {
+      s_.linked_start[a] = static_cast<int>(s_.linked.size());
       if (!sets_[a] || sets_[a]->empty()) continue;
       for (std::size_t b = 0; b < parts; ++b) {
         if (a == b || !model_.pair_linked[a * parts + b] || !sets_[b] || sets_[b]->empty())
           continue;
         s_.pair_index[a * parts + b] = static_cast<int>(used);
+        s_.linked.push_back(static_cast<int>(b));
         used += sets_[a]->size() * sets_[b]->size();
       }
     }
+    s_.linked_start[parts] = static_cast<int>(s_.linked.size());
     make_room(s_.pair_terms, used);
     s_.pair_terms.assign(used, kNotComputed);
   }
@@ -190,11 +197,11 @@ class Chooser {
   double pair_cost(int part, int i) const {
     const std::size_t parts = model_.parts.size();
     double cost = 0;
-    for (std::size_t q = 0; q < parts; ++q) {
+    for (int k = s_.linked_start[uz(part)]; k < s_.linked_start[uz(part) + 1]; ++k) {
+      const auto q = uz(s_.linked[uz(k)]);
       const int j = s_.chosen[q];
       if (j < 0) continue;
       const int at = s_.pair_index[uz(part) * parts + q];
-      if (at < 0) continue;
       double& term = s_.pair_terms[uz(at) + uz(i) * sets_[q]->size() + uz(j)];
       if (term == kNotComputed) term = pair_term(part, i, static_cast<int>(q), j);
       cost += term;

@@ -20,6 +20,7 @@ struct SelectScratch {
   std::vector<double> bound;
   std::vector<std::vector<double>> scores;  ///< per part, per candidate
   std::vector<int> pair_index;              ///< parts x parts: offset into pair_terms or -1
+  std::vector<int> linked, linked_start;    ///< per part: linked parts with candidates
   std::vector<double> pair_terms;           ///< per linked part pair: candidates x candidates
   std::vector<double> loose_cost;           ///< slots x points, for loose groups
   std::vector<double> owner_fit;            ///< per point: misfit of the part that holds it
