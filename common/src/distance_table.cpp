@@ -5,6 +5,7 @@
 
 #if defined(__SSE2__)
 #include <emmintrin.h>
+#include <xmmintrin.h>
 #endif
 
 #include "mocap/error.hpp"
@@ -53,6 +54,37 @@ bool any_at_most(const float* v, float limit) {
 #endif
 }
 
+/// The lower triangle copied from the upper, so that a look-up reads one row without a branch
+/// on which index is smaller (that branch follows no pattern). Four rows at a time, in blocks of
+/// four by four transposed in registers (SSE2); the diagonal blocks and what is left one by one.
+void mirror(float* matrix, std::size_t count) {
+  auto copy = [&](std::size_t i, std::size_t j) { matrix[j * count + i] = matrix[i * count + j]; };
+  std::size_t i0 = 0;
+#if defined(__SSE2__)
+  for (; i0 + 4 <= count; i0 += 4) {
+    std::size_t j = i0 + 4;
+    for (; j + 4 <= count; j += 4) {
+      __m128 r0 = _mm_loadu_ps(&matrix[i0 * count + j]);
+      __m128 r1 = _mm_loadu_ps(&matrix[(i0 + 1) * count + j]);
+      __m128 r2 = _mm_loadu_ps(&matrix[(i0 + 2) * count + j]);
+      __m128 r3 = _mm_loadu_ps(&matrix[(i0 + 3) * count + j]);
+      _MM_TRANSPOSE4_PS(r0, r1, r2, r3);
+      _mm_storeu_ps(&matrix[j * count + i0], r0);
+      _mm_storeu_ps(&matrix[(j + 1) * count + i0], r1);
+      _mm_storeu_ps(&matrix[(j + 2) * count + i0], r2);
+      _mm_storeu_ps(&matrix[(j + 3) * count + i0], r3);
+    }
+    for (std::size_t i = i0; i < i0 + 4; ++i) {
+      for (std::size_t k = i + 1; k < i0 + 4; ++k) copy(i, k);
+      for (std::size_t k = j; k < count; ++k) copy(i, k);
+    }
+  }
+#endif
+  for (std::size_t i = i0; i < count; ++i) {
+    for (std::size_t k = i + 1; k < count; ++k) copy(i, k);
+  }
+}
+
 }  // namespace
 
 void DistanceTable::build(const Vec3* points, std::size_t count, double max_length_mm) {
@@ -75,6 +107,7 @@ void DistanceTable::build(const Vec3* points, std::size_t count, double max_leng
     zs_[i] = points[i].z;
   }
   fill_rows(xs_.data(), ys_.data(), zs_.data(), count, matrix_.data());
+  mirror(matrix_.data(), count);
   // The range index: the pairs up to max_length by bucket (a counting sort over the matrix's
   // upper triangle; NaN compares false and stays out). Lengths are at most max_length, so their
   // bucket is below buckets_.

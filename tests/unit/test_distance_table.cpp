@@ -65,8 +65,12 @@ TEST_CASE("a sparse cloud indexes every short pair, however the rows fall in blo
     std::set<std::pair<int, int>> got, want;
     table.for_each_in_range(0, 150, [&](const DistanceTable::Pair& p) { got.insert({p.i, p.j}); });
     for (std::size_t i = 0; i < count; ++i) {
+      CHECK(table.at(i, i) == 0);
       for (std::size_t j = i + 1; j < count; ++j) {
         if (table.at(i, j) <= 150) want.insert({static_cast<int>(i), static_cast<int>(j)});
+        // Both ways round, whatever block of the copied triangle the pair falls in.
+        CHECK(table.at(j, i) == table.at(i, j));
+        CHECK(table.at(i, j) == static_cast<float>(distance(pts[i], pts[j])));
       }
     }
     CHECK(!want.empty());

@@ -11,9 +11,9 @@
 namespace mocap {
 
 /// All pairwise distances of one frame's points, arranged for range queries: a matrix for O(1)
-/// look-ups (its upper triangle: each distance is computed and stored once) and the pairs bucketed
-/// by length (counting sort, linear in the number of pairs),
-/// and the points hashed into a grid for "which points are near this place".
+/// look-ups (each distance computed once, in the upper triangle, and copied to the lower), the
+/// pairs bucketed by length (counting sort, linear in the number of pairs), and the points hashed
+/// into a grid for "which points are near this place".
 /// Buffers are kept between frames: after the first frames, build() does not allocate.
 class DistanceTable {
  public:
@@ -28,9 +28,7 @@ class DistanceTable {
   std::size_t size() const { return count_; }
   /// Pairs up to this length are in the range index.
   double max_length() const { return max_length_; }
-  float at(std::size_t i, std::size_t j) const {
-    return i < j ? matrix_[i * count_ + j] : matrix_[j * count_ + i];
-  }
+  float at(std::size_t i, std::size_t j) const { return matrix_[i * count_ + j]; }
 
   /// Pairs whose length is in [lo, hi], as a contiguous range in no particular order within a
   /// bucket; the caller filters exactly (the bounds are widened to whole buckets).
