@@ -215,14 +215,13 @@ bool finish_candidate(const Part& part, const DistanceTable& table, CandidateSet
   return loose <= 1;
 }
 
-/// Whether the triangle p-q-r, placed on `seed` at `pose`, finds another marker of the part: a
-/// point other than its three within the marker's radius of where the pose puts it (what
-/// place_from_seed() would take).
+/// Whether the triangle p-q-r, placed at `pose`, finds another marker of the part: a point other
+/// than its three within the marker's radius of where the pose puts it (what place_from_seed()
+/// would take). `others` are the part's slots off the seed.
 bool reaches_another(const Part& part, const Cloud& cloud, const DistanceTable& table,
-                     const SeedTriangle& seed, const Pose& pose, int p, int q, int r) {
-  for (std::size_t s = 0; s < part.size(); ++s) {
-    const int slot = static_cast<int>(s);
-    if (slot == seed.a || slot == seed.b || slot == seed.c) continue;
+                     const std::vector<std::size_t>& others, const Pose& pose, int p, int q,
+                     int r) {
+  for (const std::size_t s : others) {
     const Vec3 at = pose.apply(part.shape[s]);
     const double r2 = part.radius[s] * part.radius[s];
     bool found = false;
@@ -236,11 +235,10 @@ bool reaches_another(const Part& part, const Cloud& cloud, const DistanceTable& 
 }
 
 /// Completes a candidate from its seed triangle, placed at `pose`: other vertices, final fit and
-/// score. Returns whether the fit is tight.
+/// score (the slots to look up are scratch.others). Returns whether the fit is tight.
 bool place_from_seed(const Part& part, const Cloud& cloud, const DistanceTable& table,
                      const SeedTriangle& seed, const Pose& pose, int p, int q, int r,
                      CandidateSet::Scratch& scratch, Candidate& c) {
-  const std::size_t n = part.size();
   const auto a = static_cast<std::size_t>(seed.a), b = static_cast<std::size_t>(seed.b),
              cs = static_cast<std::size_t>(seed.c);
   c.points[a] = p;
@@ -251,8 +249,7 @@ bool place_from_seed(const Part& part, const Cloud& cloud, const DistanceTable& 
   c.positions[cs] = cloud.points[r];
   c.pose = pose;
   bool grew = false;
-  for (std::size_t s = 0; s < n; ++s) {
-    if (c.points[s] >= 0) continue;
+  for (const std::size_t s : scratch.others) {
     const int found = nearest_free(table, cloud, c, c.pose.apply(part.shape[s]), part.radius[s]);
     if (found < 0) continue;
     c.points[s] = found;
@@ -263,8 +260,8 @@ bool place_from_seed(const Part& part, const Cloud& cloud, const DistanceTable& 
     fit_observed(part, c, scratch.from.data(), scratch.to.data());
     // A point taken on the triangle's rough pose may not survive the better fit.
     bool dropped = false;
-    for (std::size_t s = 0; s < n; ++s) {
-      if (c.points[s] < 0 || s == a || s == b || s == cs) continue;
+    for (const std::size_t s : scratch.others) {
+      if (c.points[s] < 0) continue;
       if (slot_misfit(part, c, s) > 1.0) {
         c.points[s] = -1;
         dropped = true;
@@ -342,6 +339,7 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
   make_room(scratch.keys, 64);
   make_room(scratch.tight, 64);
   make_room(scratch.triples, 64);
+  make_room(scratch.others, n);
   gather_exemplars(part, scratch);
   if (scratch.from.size() < n) scratch.from.resize(n);
   if (scratch.to.size() < n) scratch.to.resize(n);
@@ -363,6 +361,10 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
     const SeedTriangle& seed = part.seeds[k];
     const auto sa = static_cast<std::size_t>(seed.a), sb = static_cast<std::size_t>(seed.b),
                sc = static_cast<std::size_t>(seed.c);
+    scratch.others.clear();
+    for (std::size_t s = 0; s < n; ++s) {
+      if (s != sa && s != sb && s != sc) scratch.others.push_back(s);
+    }
     const Vec3 seed_vertices[3] = {part.shape[sa], part.shape[sb], part.shape[sc]};
     const TriangleTemplate seed_shape = prepare_triangle(seed_vertices);
     // Each candidate's points on this seed's vertices, to skip triangles already placed.
@@ -382,7 +384,8 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
       }
       const Vec3 to[3] = {cloud.points[p], cloud.points[q], cloud.points[r]};
       const Pose pose = fit_triangle(seed_shape, to);
-      if (!finish_bare && n > 3 && !reaches_another(part, cloud, table, seed, pose, p, q, r)) {
+      if (!finish_bare && n > 3 &&
+          !reaches_another(part, cloud, table, scratch.others, pose, p, q, r)) {
         scratch.bare.push_back({p, q, r});
         return;
       }

@@ -58,6 +58,7 @@ class CandidateSet {
     std::vector<std::array<int, 3>> bare;  ///< triangles of one seed that found no other marker
     std::vector<std::uint64_t> triples;    ///< per candidate: its points on the current seed
     std::vector<Vec3> from, to;            ///< one placement's template and observed points
+    std::vector<std::size_t> others;       ///< the slots off the current seed
     std::vector<float> columns;            ///< the part's shape exemplars, by pair
     std::vector<float> made_from;          ///< the exemplars `columns` holds, by exemplar
     std::uint64_t made_from_stamp = 0;     ///< their part's shapes_stamp
