@@ -5,6 +5,10 @@
 #include <cstdint>
 #include <cstring>
 
+#if defined(__SSE2__)
+#include <xmmintrin.h>
+#endif
+
 namespace mocap {
 
 namespace {
@@ -124,6 +128,24 @@ void gather_exemplars(const Part& part, CandidateSet::Scratch& scratch) {
   }
 }
 
+/// The smallest of `n` > 0 finite floats. Without a branch on each (std::min_element's compare
+/// follows no pattern here), four at a time where SSE2 is there.
+float smallest(const float* v, std::size_t n) {
+  std::size_t k = 0;
+  float least = v[0];
+#if defined(__SSE2__)
+  if (n >= 4) {
+    __m128 m = _mm_loadu_ps(v);
+    for (k = 4; k + 4 <= n; k += 4) m = _mm_min_ps(m, _mm_loadu_ps(v + k));
+    m = _mm_min_ps(m, _mm_shuffle_ps(m, m, _MM_SHUFFLE(1, 0, 3, 2)));
+    m = _mm_min_ps(m, _mm_shuffle_ps(m, m, _MM_SHUFFLE(2, 3, 0, 1)));
+    least = _mm_cvtss_f32(m);
+  }
+#endif
+  for (; k < n; ++k) least = std::min(least, v[k]);
+  return least;
+}
+
 /// How unlike every shape seen in calibration the candidate's observed markers are: over the
 /// exemplars, the smallest of the largest pairwise-distance difference.
 double shape_penalty(const Part& part, const Candidate& c, const DistanceTable& table,
@@ -145,7 +167,7 @@ double shape_penalty(const Part& part, const Candidate& c, const DistanceTable& 
       }
     }
   }
-  const float best = *std::min_element(worst, worst + shapes);
+  const float best = smallest(worst, shapes);
   if (best <= kShapeFreeMm) return 0;
   const double excess = (best - kShapeFreeMm) / kShapeScaleMm;
   return kShapePenaltyCap * std::min(1.0, excess * excess);
