@@ -230,10 +230,12 @@ Pose fit_rigid(const Vec3* from, const Vec3* to, std::size_t n) {
 
 namespace {
 
-/// Columns: unit first edge, in-plane normal to it, triangle normal.
+/// Columns: unit first edge, in-plane normal to it, triangle normal. (One division per vector and
+/// three multiplications, rather than three divisions: the search fits a triangle to every triple
+/// that matches a seed.)
 Mat3 triangle_frame(const Vec3* t) {
   const Vec3 e1 = t[1] - t[0], n = cross(e1, t[2] - t[0]);
-  const Vec3 x = e1 / norm(e1), z = n / norm(n), y = cross(z, x);
+  const Vec3 x = e1 * (1 / norm(e1)), z = n * (1 / norm(n)), y = cross(z, x);
   Mat3 f;
   f.m = {x.x, y.x, z.x, x.y, y.y, z.y, x.z, y.z, z.z};
   return f;
@@ -260,7 +262,7 @@ Pose fit_triangle(const TriangleTemplate& from, const Vec3* to) {
   // the two triangles that angle's sine and cosine are sums over the vertices' in-plane
   // coordinates: rotation = frame(to) * turn about z * frame(from)^T.
   const Mat3 to_frame = triangle_frame(to);
-  const Vec3 ct = (to[0] + to[1] + to[2]) / 3.0;
+  const Vec3 ct = (to[0] + to[1] + to[2]) * (1 / 3.0);
   const Vec3 ex{to_frame.m[0], to_frame.m[3], to_frame.m[6]};
   const Vec3 ey{to_frame.m[1], to_frame.m[4], to_frame.m[7]};
   double s = 0, c = 0;
@@ -270,8 +272,8 @@ Pose fit_triangle(const TriangleTemplate& from, const Vec3* to) {
     s += from.u[i] * bv - from.v[i] * bu;
     c += from.u[i] * bu + from.v[i] * bv;
   }
-  const double len = std::sqrt(s * s + c * c);
-  const double sn = len > 0 ? s / len : 0, cs = len > 0 ? c / len : 1;
+  const double len = std::sqrt(s * s + c * c), per_len = len > 0 ? 1 / len : 0;
+  const double sn = len > 0 ? s * per_len : 0, cs = len > 0 ? c * per_len : 1;
   // turn * frame_t, written out: the turn mixes the first two rows and keeps the third.
   const auto& f = from.frame_t.m;
   Mat3 turned;
