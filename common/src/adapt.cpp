@@ -60,9 +60,8 @@ void learn(const Part& calibrated, Part& adapted, const Candidate& c, const Adap
   // Template: the observed points in the part's frame, blended in. The pose is the least-squares
   // fit of the adapted template, so the blend keeps its centroid and, to first order, its
   // orientation: it stays in the calibrated template's frame, where link exemplars live.
-  const Mat3 back = c.pose.rotation.transposed();
   for (std::size_t s = 0; s < n; ++s) {
-    const Vec3 local = back * (c.positions[s] - c.pose.translation);
+    const Vec3 local = c.pose.unapply(c.positions[s]);
     const Vec3 at = adapted.shape[s] + (local - adapted.shape[s]) * o.rate;
     const Vec3 shift = at - calibrated.shape[s];
     const double limit = o.bound * calibrated.radius[s], d = norm(shift);

@@ -133,11 +133,10 @@ void fit_template(const Observations& obs, Part& part) {
     for (std::size_t f = 0; f < obs.frames(); ++f) {
       Pose pose;
       if (!frame_pose(obs, f, part, pose)) continue;
-      const Mat3 back = pose.rotation.transposed();
       for (std::size_t s = 0; s < n; ++s) {
         const Vec3& p = obs.at(f, part.markers[s]);
         if (!is_finite(p)) continue;
-        sum[s] += (back * (p - pose.translation)) * obs.weight[f];
+        sum[s] += pose.unapply(p) * obs.weight[f];
         count[s] += obs.weight[f];
       }
     }
