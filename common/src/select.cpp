@@ -411,8 +411,10 @@ void partial_costs(const Model& model, const Cloud& cloud, const Part& part,
   make_room(cost, n * cloud.size);
   cost.assign(n * cloud.size, INFINITY);
   for (std::size_t slot = 0; slot < n; ++slot) {
-    Vec3 predicted;
-    const bool near = previous && predict(*previous, part.markers[slot], predicted);
+    // The prediction select() made for this frame (a previous labeling is given with the hint).
+    const auto m = uz(part.markers[slot]);
+    const bool near = previous && s.predictable[m];
+    const Vec3 predicted = near ? s.predicted[m] : Vec3{};
     const double reach = std::max(2 * part.radius[slot], kHintReachMm);
     for (std::size_t i = 0; i < cloud.size; ++i) {
       if (s.owner[i] >= 0 || !is_finite(cloud.points[i])) continue;
