@@ -310,7 +310,8 @@ std::uint64_t triple_key(int p, int q, int r) {
 }
 
 /// Per point, the points whose distance d from it has |d - length| <= tol (float, as the table
-/// holds it), as lists in scratch.head / scratch.next / scratch.neighbours. Linked lists cost
+/// holds it), from the pairs in the range query [lo, hi] (already widened for rounding), as lists
+/// in scratch.head / scratch.next / scratch.neighbours. Linked lists cost
 /// one fill of the heads and two entries a pair; offsets by point would cost passes over every
 /// point, and a large cloud has many more points than pairs at one length.
 void index_neighbours(const DistanceTable& table, std::size_t points, double lo, double hi,
@@ -322,7 +323,7 @@ void index_neighbours(const DistanceTable& table, std::size_t points, double lo,
   head.assign(points, CandidateSet::Scratch::kNoEntry);
   // Sized for every pair the range holds, so that entries are written without a check (and
   // with room to spare from the first frame, as the count varies from frame to frame).
-  const std::size_t at_most = 2 * table.count_in_range(lo - kIndexSlackMm, hi + kIndexSlackMm);
+  const std::size_t at_most = 2 * table.count_in_range(lo, hi);
   if (next.size() < at_most) {
     make_room(next, std::max(at_most, 8 * points));
     make_room(nb, std::max(at_most, 8 * points));
@@ -337,12 +338,11 @@ void index_neighbours(const DistanceTable& table, std::size_t points, double lo,
     point_of[entries] = to;
     head[from] = entries++;
   };
-  table.for_each_in_range(lo - kIndexSlackMm, hi + kIndexSlackMm,
-                          [&](const DistanceTable::Pair& p) {
-                            if (std::abs(p.length - length) > tol) return;
-                            link(p.i, p.j);
-                            link(p.j, p.i);
-                          });
+  table.for_each_in_range(lo, hi, [&](const DistanceTable::Pair& p) {
+    if (std::abs(p.length - length) > tol) return;
+    link(p.i, p.j);
+    link(p.j, p.i);
+  });
 }
 
 }  // namespace
@@ -475,8 +475,8 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
     // Where the index does not reach the listed side's length, a pass over the two rows.
     const bool indexed = listed.hi() <= table.max_length();
     if (indexed) {
-      index_neighbours(table, cloud.size, listed.d - listed.t, listed.d + listed.t, listed.length,
-                       listed.tol, scratch);
+      index_neighbours(table, cloud.size, listed.lo(), listed.hi(), listed.length, listed.tol,
+                       scratch);
     }
     table.for_each_in_range(walked.lo(), walked.hi(), [&](const DistanceTable::Pair& pr) {
       if (std::abs(pr.length - walked.length) > walked.tol) return;
