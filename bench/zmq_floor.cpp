@@ -89,7 +89,7 @@ int sink(const Args& a) {
   const auto workers = static_cast<std::size_t>(a.integer("workers", 11, 1, 1000));
   std::printf("{\"event\":\"ready\"}\n");
   std::fflush(stdout);
-  net::Poller poller({&pull, &pub});
+  net::Poller poller({&pull}, {&pub});
   zmq::message_t m;
   // Answers of the frames in flight, by frame number (answers of two frames may interleave).
   constexpr std::size_t kRing = 256;

@@ -266,9 +266,12 @@ std::uint64_t random_id() {
          static_cast<std::uint64_t>(now_ns());
 }
 
-Poller::Poller(const std::vector<zmq::socket_t*>& sockets)
-    : sockets_(sockets), drained_(sockets.size(), false), readable_(sockets.size(), false) {
-  for (auto* s : sockets) fds_.push_back({s->get(zmq::sockopt::fd), POLLIN, 0});
+Poller::Poller(const std::vector<zmq::socket_t*>& sockets, const std::vector<zmq::socket_t*>& asked)
+    : sockets_(sockets), read_only_(sockets.size()) {
+  sockets_.insert(sockets_.end(), asked.begin(), asked.end());
+  drained_.assign(sockets_.size(), false);
+  readable_.assign(sockets_.size(), false);
+  for (auto* s : sockets_) fds_.push_back({s->get(zmq::sockopt::fd), POLLIN, 0});
   fds_.push_back({StopSignal::fd(), POLLIN, 0});
 }
 
@@ -280,9 +283,11 @@ bool Poller::recv(std::size_t i, zmq::message_t& msg) {
 
 bool Poller::wait(std::chrono::milliseconds timeout) {
   // ZMQ_EVENTS of the sockets not known drained; it also takes in their pending commands, so
-  // that their ZMQ_FD signals again when something new comes.
+  // that their ZMQ_FD signals again when something new comes. A socket read only through recv()
+  // found with nothing to read is then drained: only its ZMQ_FD can tell of something new.
   auto ask = [&](std::size_t i) {
     readable_[i] = (sockets_[i]->get(zmq::sockopt::events) & ZMQ_POLLIN) != 0;
+    if (!readable_[i] && i < read_only_) drained_[i] = true;
     return readable_[i];
   };
   bool any = false;

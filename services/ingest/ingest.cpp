@@ -199,7 +199,7 @@ int replay(const Config& config, const Args& args, zmq::socket_t& pub, zmq::sock
   // Hold the first frame until the expected subscribers are there (PUB drops frames for a
   // subscriber that has not joined yet).
   int subscribers = 0;
-  net::Poller poller({&pub});
+  net::Poller poller({}, {&pub});
   const auto give_up = std::chrono::steady_clock::now() +
                        std::chrono::milliseconds(static_cast<long>(start_timeout * 1000));
   while (subscribers < wait_for) {
@@ -232,6 +232,9 @@ int replay(const Config& config, const Args& args, zmq::socket_t& pub, zmq::sock
   const auto period = std::chrono::duration<double>(1.0 / rate);
   const auto start = std::chrono::steady_clock::now();
   const auto stop_at = start + std::chrono::duration<double>(duration);
+  // Under a millisecond before a frame the wait is a sleep; the poll (three system calls) for
+  // subscriptions and a stop comes at most every 10 ms then, so at high rates not every frame.
+  auto last_poll = start;
   std::size_t f = 0;
   for (std::uint64_t k = 0;; ++k) {
     net::notify_watchdog();
@@ -247,6 +250,11 @@ int replay(const Config& config, const Args& args, zmq::socket_t& pub, zmq::sock
     for (auto now = std::chrono::steady_clock::now(); now < due;
          now = std::chrono::steady_clock::now()) {
       const auto left = std::chrono::duration_cast<std::chrono::microseconds>(due - now);
+      if (left.count() < 1000 && now - last_poll < std::chrono::milliseconds(10)) {
+        std::this_thread::sleep_until(due);
+        break;
+      }
+      last_poll = now;
       if (!poller.wait(std::chrono::milliseconds(left.count() / 1000))) goto stopped;
       if (poller.readable(0)) subscribers += drain_subscriptions(pub);
       if (left.count() < 1000) {

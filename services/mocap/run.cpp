@@ -244,6 +244,8 @@ nlohmann::json run_pipeline(const Args& args) {
   auto last_frame = std::chrono::steady_clock::now();
   const auto quiet_after = std::chrono::milliseconds(static_cast<long>(deadline_ms) + 1000);
   bool interrupted = false;
+  bool ingest_done = false;
+  auto ingest_asked = std::chrono::steady_clock::time_point{};
   // Fault injection (--fault-every): a random searcher is killed (SIGKILL) or frozen (SIGSTOP)
   // for --fault-ms, then restarted or resumed; the run goes on and counts what it cost.
   const double fault_every = args.number("fault-every", 0, 0, 1e6);
@@ -303,7 +305,11 @@ nlohmann::json run_pipeline(const Args& args) {
         scorer.add(f->labeling(), f->message.truth, no_removed, f->message.header.search_us);
       }
     }
-    const bool ingest_done = ingest_finished(*ingest);
+    // Whether the ingest has exited (a wait4 system call): asked every 50 ms, not every frame.
+    if (!ingest_done && now - ingest_asked >= std::chrono::milliseconds(50)) {
+      ingest_done = ingest_finished(*ingest);
+      ingest_asked = now;
+    }
     const bool done = ingest_done && now - last_frame > quiet_after;
     if (!quiet && (now - last_progress > std::chrono::seconds(1) || done)) {
       const EvalResult& r = scorer.partial();

@@ -172,7 +172,7 @@ int main(int argc, const char* const* argv) {
       zmq::pollitem_t item{updates.handle(), 0, ZMQ_POLLIN, 0};
       const auto give_up = std::chrono::steady_clock::now() + stale_wait;
       while (received_through < need && !net::StopSignal::requested()) {
-        while (updates.recv(msg, zmq::recv_flags::dontwait)) on_update(msg);
+        while (poller.recv(1, msg)) on_update(msg);
         if (received_through >= need) break;
         const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
             give_up - std::chrono::steady_clock::now());

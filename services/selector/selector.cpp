@@ -466,7 +466,7 @@ int Selector::run() {
                              {"updates", net::bound_endpoint(updates)},
                              {"metrics", metrics.endpoint()}});
   net::notify_ready();
-  net::Poller poller({&pull, &pub});
+  net::Poller poller({&pull}, {&pub});
   zmq::message_t msg;
   for (;;) {
     net::notify_watchdog();

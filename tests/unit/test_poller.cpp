@@ -1,6 +1,7 @@
 #include <doctest/doctest.h>
 
 #include <string>
+#include <thread>
 
 #include "mocap/net.hpp"
 
@@ -82,7 +83,7 @@ TEST_CASE("a socket left with messages on it is reported readable until read dry
 TEST_CASE("two sockets, one drained and one not, each reported for its own messages") {
   zmq::context_t ctx(1);
   Link a(ctx, "inproc://poller-a"), b(ctx, "inproc://poller-b");
-  net::Poller poller({&a.pull, &b.pull});
+  net::Poller poller({&a.pull}, {&b.pull});
   for (int round = 0; round < 20; ++round) {
     INFO("round " << round);
     const bool to_first = round % 2 == 0;
@@ -90,8 +91,40 @@ TEST_CASE("two sockets, one drained and one not, each reported for its own messa
     REQUIRE(poller.wait(std::chrono::milliseconds(2000)));
     CHECK(poller.readable(0) == to_first);
     CHECK(poller.readable(1) == !to_first);
-    // `a` read through the poller (drained after its first round), `b` straight from the
-    // socket (asked every wait).
+    // `a` read through the poller, `b` straight from the socket (asked every wait).
     CHECK((to_first ? read_all(poller, 0) : read_all(b.pull)) == 1);
   }
+}
+
+TEST_CASE("an asked socket the process also sends on is still reported for what comes to it") {
+  zmq::context_t ctx(1);
+  zmq::socket_t x(ctx, zmq::socket_type::pair), y(ctx, zmq::socket_type::pair);
+  x.bind("inproc://poller-asked");
+  y.connect("inproc://poller-asked");
+  zmq::socket_t idle(ctx, zmq::socket_type::pull);
+  idle.bind("inproc://poller-idle");
+  // `idle` read through the poller and never sent to: drained once asked, then waited on
+  // through its ZMQ_FD. `x` is sent on: a send takes in its pending commands (at most once a
+  // millisecond, hence the sleep) and so leaves its ZMQ_FD quiet with a message waiting; only
+  // asking ZMQ_EVENTS every wait finds that message.
+  net::Poller poller({&idle}, {&x});
+  for (int round = 0; round < 10; ++round) {
+    INFO("round " << round);
+    REQUIRE(poller.wait(std::chrono::milliseconds(0)));
+    CHECK_FALSE(poller.readable(1));
+    send(y, "in");
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    send(x, "out");
+    REQUIRE(poller.wait(std::chrono::milliseconds(2000)));
+    CHECK_FALSE(poller.readable(0));
+    REQUIRE(poller.readable(1));
+    CHECK(read_all(x) == 1);
+    CHECK(read_all(y) == 1);
+  }
+  zmq::socket_t push(ctx, zmq::socket_type::push);
+  push.connect("inproc://poller-idle");
+  send(push, "late");
+  REQUIRE(poller.wait(std::chrono::milliseconds(2000)));
+  REQUIRE(poller.readable(0));
+  CHECK(read_all(poller, 0) == 1);
 }

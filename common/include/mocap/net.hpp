@@ -111,27 +111,31 @@ std::uint64_t random_id();
 
 /// Waits on a fixed set of sockets plus the stop signal; allocates nothing per wait.
 ///
-/// A socket read through recv() until it returns false is known drained: the next wait() then
-/// blocks on its ZMQ_FD alone, which ZeroMQ signals when anything new comes,
-/// instead of asking ZMQ_EVENTS before and after the wait (each ask is two system calls when
-/// nothing is pending; a searcher's main thread makes 12 system calls a frame with this, about 19
-/// with zmq_poll). Any other socket is asked ZMQ_EVENTS every wait, as zmq_poll does.
+/// `sockets` are read only through recv(). Such a socket, once known drained (recv() returned
+/// false, or ZMQ_EVENTS showed nothing to read), is waited on through its ZMQ_FD alone, which
+/// ZeroMQ signals when anything new comes, instead of being asked ZMQ_EVENTS before and after the
+/// wait (each ask is two system calls when nothing is pending; a searcher's main thread makes 12
+/// system calls a frame with this, about 19 with zmq_poll). `asked` sockets, those the process
+/// also sends on or reads directly, follow them in the numbering and are asked ZMQ_EVENTS every
+/// wait, as zmq_poll does.
 class Poller {
  public:
-  explicit Poller(const std::vector<zmq::socket_t*>& sockets);
+  explicit Poller(const std::vector<zmq::socket_t*>& sockets,
+                  const std::vector<zmq::socket_t*>& asked = {});
   /// Blocks until a socket is readable, a stop is requested or the timeout passes. Returns false
   /// when a stop was requested. A drained socket may be reported readable with nothing to read.
   bool wait(std::chrono::milliseconds timeout);
   bool readable(std::size_t i) const { return readable_[i]; }
   /// One message from socket `i` without blocking; false when none is queued (the socket is then
-  /// drained). Only for sockets this process never sends on: a send takes in a socket's pending
-  /// commands and leaves its ZMQ_FD quiet. Read the others directly; they are asked every wait.
+  /// drained). Only for `sockets`, which this process never sends on: a send takes in a socket's
+  /// pending commands and leaves its ZMQ_FD quiet. Read the `asked` ones directly.
   bool recv(std::size_t i, zmq::message_t& msg);
 
  private:
   std::vector<zmq::socket_t*> sockets_;
   std::vector<pollfd> fds_;  ///< each socket's ZMQ_FD, then the stop signal's
   std::vector<bool> drained_, readable_;
+  std::size_t read_only_;  ///< sockets_[0, read_only_) are read only through recv()
 };
 
 }  // namespace mocap::net
