@@ -1,15 +1,19 @@
 // The latency floor of the pipeline's socket pattern with no work: a source PUBlishes fixed-size
-// messages at a rate to N worker processes (SUB), each PUSHes a message of the same size to one
-// sink (PULL), which PUBlishes one message per frame once all N have answered to a subscriber
-// that measures the latency from the source's stamp. The same processes, sockets and options as
-// the pipeline (ingest, searchers, selector, subscriber), without the labeling.
+// messages at a rate to N worker processes (SUB) and PUSHes a copy to one sink (PULL); each
+// worker PUSHes a message of the same size to the sink, which PUBlishes one message per frame,
+// once the copy and all N answers are in, to a subscriber that measures the latency from the
+// source's stamp. The same processes, sockets and options as the pipeline (ingest, searchers,
+// selector, subscriber), without the labeling. CPU per frame counts all four roles, as the
+// pipeline's does.
 //   bench_floor [--workers N] [--rate HZ] [--duration S] [--bytes B] [--json]
 #include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
 #include <cstdio>
 #include <cstring>
+#include <ctime>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <thread>
@@ -27,13 +31,23 @@ using Clock = std::chrono::steady_clock;
 struct Stamp {
   std::uint64_t frame;
   std::int64_t sent_ns;
+  std::uint64_t from_worker;  ///< 0 as the source sends it, 1 as a worker passes it on
 };
+
+double process_cpu_seconds() {
+  timespec t{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return double(t.tv_sec) + double(t.tv_nsec) * 1e-9;
+}
 
 int source(const Args& a) {
   zmq::context_t ctx(1);
   zmq::socket_t pub = net::open_socket(ctx, zmq::socket_type::xpub, SocketOptions{});
   pub.set(zmq::sockopt::xpub_verbose, 1);
   pub.bind(a.required("source"));
+  // The sink's copy of each message, as the ingest pushes each cloud to the selector.
+  zmq::socket_t push = net::open_socket(ctx, zmq::socket_type::push, SocketOptions{});
+  net::connect_and_wait(ctx, push, a.required("sink"), std::chrono::milliseconds(5000));
   const long workers = a.integer("workers", 11, 1, 1000);
   long joined = 0;
   zmq::message_t m;
@@ -48,14 +62,16 @@ int source(const Args& a) {
   std::fflush(stdout);
   const double rate = a.number("rate", 240, 1, 1e6);
   const auto frames = static_cast<std::uint64_t>(a.number("duration", 10, 0.1, 1e5) * rate);
-  std::vector<char> payload(static_cast<std::size_t>(a.integer("bytes", 600, 16, 1 << 24)), 'x');
+  std::vector<char> payload(
+      static_cast<std::size_t>(a.integer("bytes", 600, sizeof(Stamp), 1 << 24)), 'x');
   const auto start = Clock::now() + std::chrono::milliseconds(200);
   for (std::uint64_t k = 0; k < frames && !net::StopSignal::requested(); ++k) {
     std::this_thread::sleep_until(start + std::chrono::duration_cast<Clock::duration>(
                                               std::chrono::duration<double>(double(k) / rate)));
-    const Stamp s{k, net::now_ns()};
+    const Stamp s{k, net::now_ns(), 0};
     std::memcpy(payload.data(), &s, sizeof s);
     pub.send(zmq::const_buffer(payload.data(), payload.size()), zmq::send_flags::dontwait);
+    push.send(zmq::const_buffer(payload.data(), payload.size()), zmq::send_flags::dontwait);
   }
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
   return 0;
@@ -74,6 +90,9 @@ int worker(const Args& a) {
   zmq::message_t m;
   while (poller.wait(std::chrono::milliseconds(1000))) {
     while (poller.recv(0, m)) {
+      const std::uint64_t from_worker = 1;
+      std::memcpy(static_cast<char*>(m.data()) + offsetof(Stamp, from_worker), &from_worker,
+                  sizeof from_worker);
       push.send(zmq::const_buffer(m.data(), m.size()), zmq::send_flags::dontwait);
     }
   }
@@ -91,7 +110,8 @@ int sink(const Args& a) {
   std::fflush(stdout);
   net::Poller poller({&pull}, {&pub});
   zmq::message_t m;
-  // Answers of the frames in flight, by frame number (answers of two frames may interleave).
+  // Messages of the frames in flight, by frame number (those of two frames may interleave): the
+  // source's copy and one answer per worker.
   constexpr std::size_t kRing = 256;
   std::vector<std::uint64_t> ring_frame(kRing, ~0ull);
   std::vector<std::size_t> ring_count(kRing, 0);
@@ -106,7 +126,7 @@ int sink(const Args& a) {
         ring_frame[slot] = s.frame;
         ring_count[slot] = 0;
       }
-      if (++ring_count[slot] == workers) {
+      if (++ring_count[slot] == workers + 1) {
         pub.send(zmq::const_buffer(m.data(), m.size()), zmq::send_flags::dontwait);
       }
     }
@@ -141,9 +161,11 @@ int run(const Args& a) {
   ChildProcess source_proc(role("source"));
   source_proc.read_line(std::chrono::seconds(30));
   std::vector<double> latency;
+  latency.reserve(static_cast<std::size_t>(std::stod(rate) * std::stod(duration)) + 16);
   net::Poller poller({&sub});
   zmq::message_t m;
   auto last = Clock::now();
+  const double subscriber_cpu_start = process_cpu_seconds();
   while (poller.wait(std::chrono::milliseconds(100))) {
     while (poller.recv(0, m)) {
       Stamp s;
@@ -155,16 +177,24 @@ int run(const Args& a) {
       if (Clock::now() - last > std::chrono::milliseconds(500)) break;
     }
   }
-  const auto cpu = [](const ChildProcess& p) { return p.cpu_seconds(); };
-  double cpu_total = 0;
+  const double subscriber_cpu = process_cpu_seconds() - subscriber_cpu_start;
   source_proc.stop();
+  double workers_cpu = 0;
   for (auto& p : procs) {
     p->stop();
-    cpu_total += cpu(*p);
+    workers_cpu += p->cpu_seconds();
   }
   sink_proc.stop();
-  cpu_total += cpu(source_proc) + cpu(sink_proc);
   const double offered = std::stod(rate) * std::stod(duration);
+  const auto per_frame = [&](double seconds) {
+    return latency.empty() ? 0 : seconds * 1e6 / double(latency.size());
+  };
+  const nlohmann::json by_role = {{"source", per_frame(source_proc.cpu_seconds())},
+                                  {"workers", per_frame(workers_cpu)},
+                                  {"sink", per_frame(sink_proc.cpu_seconds())},
+                                  {"subscriber", per_frame(subscriber_cpu)},
+                                  {"total", per_frame(source_proc.cpu_seconds() + workers_cpu +
+                                                      sink_proc.cpu_seconds() + subscriber_cpu)}};
   nlohmann::json out = {
       {"workers", std::stol(workers)},
       {"rate_hz", std::stod(rate)},
@@ -175,7 +205,8 @@ int run(const Args& a) {
       {"latency_us_p99", percentile(latency, 0.99)},
       {"latency_us_p999", percentile(latency, 0.999)},
       {"latency_us_max", latency.empty() ? 0 : *std::max_element(latency.begin(), latency.end())},
-      {"cpu_us_per_frame", latency.empty() ? 0 : cpu_total * 1e6 / double(latency.size())}};
+      {"cpu_us_per_frame", by_role["total"]},
+      {"cpu_us_per_frame_by_role", by_role}};
   if (a.flag("json")) {
     std::printf("%s\n", out.dump().c_str());
   } else {

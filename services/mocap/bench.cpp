@@ -245,6 +245,16 @@ int pipeline_bench(const Args& args, std::ostream& out) {
             f["latency_us_p50"].get<double>(), f["latency_us_p99"].get<double>(),
             row["ratio_p50"].get<double>(), row["ratio_p99"].get<double>(),
             p["cpu_us_per_frame"]["total"].get<double>(), f["cpu_us_per_frame"].get<double>());
+        out << buf;
+        // Where the CPU goes, role by role: the pipeline's, and the floor's in brackets.
+        const nlohmann::json &pc = p["cpu_us_per_frame"], &fc = f["cpu_us_per_frame_by_role"];
+        std::snprintf(buf, sizeof buf,
+                      "    CPU/frame by role, pipeline (floor): ingest %.0f (%.0f) searchers %.0f "
+                      "(%.0f) selector %.0f (%.0f) subscriber %.0f (%.0f) us\n",
+                      pc["ingest"].get<double>(), fc["source"].get<double>(),
+                      pc["searchers"].get<double>(), fc["workers"].get<double>(),
+                      pc["selector"].get<double>(), fc["sink"].get<double>(),
+                      pc["subscriber"].get<double>(), fc["subscriber"].get<double>());
         out << buf << std::flush;
       }
       shape["rates"].push_back(row);
