@@ -183,13 +183,16 @@ MetricsServer::~MetricsServer() {
   }
 }
 
-void MetricsServer::update(const std::function<nlohmann::json()>& summary,
-                           const NamedHistograms& histograms) {
-  if (!enabled()) return;
+bool MetricsServer::due() {
+  if (!enabled()) return false;
   const auto now = std::chrono::steady_clock::now();
-  if (now - rendered_ < std::chrono::milliseconds(250)) return;
+  if (now - rendered_ < std::chrono::milliseconds(250)) return false;
   rendered_ = now;
-  std::string text = prometheus_text(summary(), histograms);
+  return true;
+}
+
+void MetricsServer::render(const nlohmann::json& summary, const NamedHistograms& histograms) {
+  std::string text = prometheus_text(summary, histograms);
   std::lock_guard<std::mutex> lock(mutex_);
   text_ = std::move(text);
   rendered_ns_ = now_ns();

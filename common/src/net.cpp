@@ -146,7 +146,7 @@ void log(const std::string& service, const std::string& event,
   std::fputs(line.c_str(), stderr);
 }
 
-void BurstLog::hit(const std::string& detail) {
+void BurstLog::hit(std::string_view detail) {
   const auto now = std::chrono::steady_clock::now();
   if (now - last_ < std::chrono::seconds(1)) {
     ++suppressed_;
@@ -154,9 +154,9 @@ void BurstLog::hit(const std::string& detail) {
   }
   if (suppressed_ > 0) {
     log(service_, event_,
-        {{"detail", detail}, {"more_since_last_line", std::to_string(suppressed_)}});
+        {{"detail", std::string(detail)}, {"more_since_last_line", std::to_string(suppressed_)}});
   } else {
-    log(service_, event_, {{"detail", detail}});
+    log(service_, event_, {{"detail", std::string(detail)}});
   }
   suppressed_ = 0;
   last_ = now;

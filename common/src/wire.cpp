@@ -232,7 +232,8 @@ Encoder::Bytes Encoder::model(const Model& model, std::uint64_t id) {
 Encoder::Bytes Encoder::shapes(std::uint64_t model_id, std::uint64_t stream,
                                const ShapeSnapshot& snapshot) {
   fbb_.Clear();
-  std::vector<flatbuffers::Offset<fb::PartShape>> parts;
+  auto& parts = shape_offsets_;
+  parts.clear();
   for (const auto& ps : snapshot.parts) {
     fb::Vec3* pts = nullptr;
     const auto shape = uninitialized_structs(fbb_, ps.shape.size(), &pts);
@@ -475,8 +476,11 @@ Rejection read_frame(const fb::LabeledFrame& in, const ModelInfo& model, FrameMe
 Rejection read_shapes(const fb::ShapeUpdate& in, const Model& model, ShapeSnapshot& out,
                       std::string& detail) {
   out.effective_frame = in.effective_frame();
-  out.parts.clear();
+  // Each part's entry is filled in place, so that a snapshot read again and again keeps its
+  // buffers: receiving an update allocates nothing once the sizes have been seen.
+  out.parts.resize(length(in.parts()));
   if (!in.parts()) return Rejection::none;
+  std::size_t k = 0;
   auto all_finite = [](const auto* v) {
     if (!v) return true;
     for (auto x : *v) {
@@ -504,8 +508,9 @@ Rejection read_shapes(const fb::ShapeUpdate& in, const Model& model, ShapeSnapsh
         !all_finite(ps->exemplar())) {
       return bad(detail, "shape update of part " + part.name + " is not finite");
     }
-    ShapeSnapshot::PartShape shape;
+    ShapeSnapshot::PartShape& shape = out.parts[k++];
     shape.part = ps->part();
+    shape.shape.clear();
     for (const fb::Vec3* v : *ps->shape()) {
       if (!finite(*v)) return bad(detail, "shape update of part " + part.name + " is not finite");
       shape.shape.push_back(from_fb(*v));
@@ -514,7 +519,6 @@ Rejection read_shapes(const fb::ShapeUpdate& in, const Model& model, ShapeSnapsh
     assign(shape.distance, ps->distance());
     assign(shape.tolerance, ps->tolerance());
     assign(shape.exemplar, ps->exemplar());
-    out.parts.push_back(std::move(shape));
   }
   return Rejection::none;
 }

@@ -205,8 +205,9 @@ int main(int argc, const char* const* argv) {
       peers.add_counters(t);
       return t;
     };
+    const net::NamedHistograms histograms{{"compute", &compute}};  // made once, not per wake
     while (poller.wait(std::chrono::milliseconds(1000))) {
-      metrics.update(totals, {{"compute", &compute}});
+      metrics.update(totals, histograms);
       net::notify_watchdog();
       // Updates first: one due for the next cloud must be in place before it is searched.
       if (poller.readable(1)) {

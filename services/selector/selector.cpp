@@ -467,6 +467,7 @@ int Selector::run() {
                              {"metrics", metrics.endpoint()}});
   net::notify_ready();
   net::Poller poller({&pull}, {&pub});
+  const net::NamedHistograms histograms{{"publish_latency", &latency_}};  // made once
   zmq::message_t msg;
   for (;;) {
     net::notify_watchdog();
@@ -497,7 +498,7 @@ int Selector::run() {
     now = Clock::now();
     flush(now);
     if (now - last_model_sent_ > std::chrono::seconds(1)) send_model();
-    metrics.update(totals, {{"publish_latency", &latency_}});
+    metrics.update(totals, histograms);
   }
   net::notify_stopping();
   net::log(kName, "stopped", {{"published", std::to_string(counters_.published)}});

@@ -73,6 +73,7 @@ int main(int argc, const char* const* argv) {
     std::uint64_t frames = 0, points = 0, labeled = 0, parts_found = 0, window_frames = 0;
     auto last_status = std::chrono::steady_clock::now();
     const bool quiet = args.flag("quiet");
+    const net::NamedHistograms histograms{{"latency", &latency}};  // made once, not per frame
     while (!net::StopSignal::requested() && (count == 0 || frames < count)) {
       net::notify_watchdog();
       const client::Frame* f = sub.next(std::chrono::milliseconds(200));
@@ -86,7 +87,7 @@ int main(int argc, const char* const* argv) {
                                   {"wrong_version", st.wrong_version},
                                   {"before_model", st.before_model}};
           },
-          {{"latency", &latency}});
+          histograms);
       if (f) {
         ++frames;
         ++window_frames;

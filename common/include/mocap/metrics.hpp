@@ -4,7 +4,6 @@
 #include <atomic>
 #include <chrono>
 #include <cstdint>
-#include <functional>
 #include <mutex>
 #include <string>
 #include <thread>
@@ -54,10 +53,18 @@ class MetricsServer {
   bool enabled() const { return listen_fd_ >= 0; }
   /// "127.0.0.1:41234", or empty when off.
   const std::string& endpoint() const { return endpoint_; }
-  void update(const std::function<nlohmann::json()>& summary,
-              const NamedHistograms& histograms = {});
+  /// Renders a new snapshot from summary() (any callable returning the summary JSON) when the
+  /// last one is 250 ms old; otherwise does nothing and makes nothing, so a loop may call it on
+  /// every wake-up.
+  template <typename Summary>
+  void update(Summary&& summary, const NamedHistograms& histograms = {}) {
+    if (due()) render(summary(), histograms);
+  }
 
  private:
+  /// Whether a new snapshot is due (then it counts as made now).
+  bool due();
+  void render(const nlohmann::json& summary, const NamedHistograms& histograms);
   void serve();
   std::string service_, endpoint_;
   int listen_fd_ = -1;
@@ -65,7 +72,7 @@ class MetricsServer {
   std::thread thread_;
   std::mutex mutex_;
   std::string text_;  ///< the last snapshot, under mutex_
-  std::chrono::steady_clock::time_point rendered_{}, last_update_{};
+  std::chrono::steady_clock::time_point rendered_{};
   std::int64_t rendered_ns_ = 0;  ///< CLOCK_REALTIME of the snapshot, under mutex_
 };
 

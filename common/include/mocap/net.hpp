@@ -7,6 +7,7 @@
 #include <initializer_list>
 #include <map>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <vector>
 
@@ -55,7 +56,9 @@ void log(const std::string& service, const std::string& event,
 class BurstLog {
  public:
   BurstLog(std::string service, std::string event) : service_(std::move(service)), event_(event) {}
-  void hit(const std::string& detail);
+  /// Counts one; logs it with `detail` unless one was logged less than a second ago (nothing is
+  /// made of `detail` then).
+  void hit(std::string_view detail);
 
  private:
   std::string service_, event_;

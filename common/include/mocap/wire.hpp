@@ -104,6 +104,7 @@ class Encoder {
   flatbuffers::FlatBufferBuilder fbb_{4096};
   std::vector<flatbuffers::Offset<fb::CandidateSet>> set_offsets_;
   std::vector<flatbuffers::Offset<fb::Candidate>> candidate_offsets_;
+  std::vector<flatbuffers::Offset<fb::PartShape>> shape_offsets_;
   std::vector<std::uint8_t> framed_;  ///< the FlatBuffer and its checksum
   std::uint64_t sender_;
   std::uint64_t sequence_ = 0;
