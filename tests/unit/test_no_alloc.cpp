@@ -81,16 +81,19 @@ void operator delete[](void* p, std::size_t, std::align_val_t) noexcept { std::f
 
 using namespace mocap;
 
-TEST_CASE("labeling allocates nothing once warmed up (ghosts, occlusion, adaptation)") {
+namespace {
+
+/// 250 frames of the built-in subject's walk: 20 % occluded, 5 ghosts, 1 mm noise.
+std::vector<std::vector<Vec3>> perturbed_frames(std::uint64_t seed) {
   synth::Options o;
   o.frames = 250;
-  o.seed = 7;
+  o.seed = seed;
   const Trial trial = synth::generate(o);
   Perturbation p;
   p.occlude = 0.2;
   p.ghosts = 5;
   p.noise_mm = 1;
-  p.seed = 7;
+  p.seed = seed;
   Perturber perturber(trial.marker_count(), p);
   std::vector<std::vector<Vec3>> frames;
   PerturbedFrame f;
@@ -98,6 +101,13 @@ TEST_CASE("labeling allocates nothing once warmed up (ghosts, occlusion, adaptat
     perturber.apply(trial, i, f);
     frames.push_back(f.points);
   }
+  return frames;
+}
+
+}  // namespace
+
+TEST_CASE("labeling allocates nothing once warmed up (ghosts, occlusion, adaptation)") {
+  const std::vector<std::vector<Vec3>> frames = perturbed_frames(7);
   Labeler labeler(synth::model());
   constexpr std::size_t kWarmUp = 50;
   for (std::size_t i = 0; i < kWarmUp; ++i) labeler.label(frames[i]);
@@ -109,7 +119,7 @@ TEST_CASE("labeling allocates nothing once warmed up (ghosts, occlusion, adaptat
       labeled += labeler.label(frames[i]).markers.size();
     counted = allocs.count();
   }
-  CHECK(labeled == (frames.size() - kWarmUp) * trial.marker_count());
+  CHECK(labeled == (frames.size() - kWarmUp) * labeler.model().markers.size());
   CHECK(counted == 0);
   // The adaptation took snapshots into use meanwhile (one every 8 frames), so that was counted.
   CHECK(labeler.active_model().parts[0].distance != labeler.model().parts[0].distance);
@@ -120,22 +130,7 @@ TEST_CASE("a frame's messages are made and read without allocating once warmed u
   // searcher reads the cloud, searches every part with the shapes in use and makes its candidate
   // batch; the selector reads the batch, selects, makes the labeled frame (a client reads it)
   // and learns, and every 8 frames makes a shape update, which the searcher reads and schedules.
-  synth::Options o;
-  o.frames = 250;
-  o.seed = 11;
-  const Trial trial = synth::generate(o);
-  Perturbation p;
-  p.occlude = 0.2;
-  p.ghosts = 5;
-  p.noise_mm = 1;
-  p.seed = 11;
-  Perturber perturber(trial.marker_count(), p);
-  std::vector<std::vector<Vec3>> frames;
-  PerturbedFrame f;
-  for (std::size_t i = 0; i < trial.frame_count(); ++i) {
-    perturber.apply(trial, i, f);
-    frames.push_back(f.points);
-  }
+  const std::vector<std::vector<Vec3>> frames = perturbed_frames(11);
   const Model model = synth::model();
   const std::uint64_t model_id = wire::model_id(model);
   const wire::ModelInfo info = wire::model_info(model);

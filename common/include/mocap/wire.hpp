@@ -149,6 +149,8 @@ Rejection read_frame(const fb::LabeledFrame& in, const ModelInfo& model, FrameMe
                      std::string& detail);
 
 /// Copies a verified shape update; every part is checked against the model (sizes, finite).
+/// `out`'s entries are filled in place, keeping their buffers; after a rejection it is partly
+/// filled and not to be used.
 Rejection read_shapes(const fb::ShapeUpdate& in, const Model& model, ShapeSnapshot& out,
                       std::string& detail);
 
