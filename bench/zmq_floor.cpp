@@ -13,7 +13,6 @@
 #include <cstddef>
 #include <cstdio>
 #include <cstring>
-#include <ctime>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <thread>
@@ -33,12 +32,6 @@ struct Stamp {
   std::int64_t sent_ns;
   std::uint64_t from_worker;  ///< 0 as the source sends it, 1 as a worker passes it on
 };
-
-double process_cpu_seconds() {
-  timespec t{};
-  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
-  return double(t.tv_sec) + double(t.tv_nsec) * 1e-9;
-}
 
 int source(const Args& a) {
   zmq::context_t ctx(1);
@@ -165,7 +158,7 @@ int run(const Args& a) {
   net::Poller poller({&sub});
   zmq::message_t m;
   auto last = Clock::now();
-  const double subscriber_cpu_start = process_cpu_seconds();
+  const double subscriber_cpu_start = self_cpu_seconds();
   while (poller.wait(std::chrono::milliseconds(100))) {
     while (poller.recv(0, m)) {
       Stamp s;
@@ -177,7 +170,7 @@ int run(const Args& a) {
       if (Clock::now() - last > std::chrono::milliseconds(500)) break;
     }
   }
-  const double subscriber_cpu = process_cpu_seconds() - subscriber_cpu_start;
+  const double subscriber_cpu = self_cpu_seconds() - subscriber_cpu_start;
   source_proc.stop();
   double workers_cpu = 0;
   for (auto& p : procs) {

@@ -25,7 +25,19 @@ int decode_status(int raw) {
   return -1;
 }
 
+/// User plus system time of a getrusage()/wait4() reading, in seconds.
+double cpu_seconds_of(const rusage& usage) {
+  return double(usage.ru_utime.tv_sec + usage.ru_stime.tv_sec) +
+         double(usage.ru_utime.tv_usec + usage.ru_stime.tv_usec) * 1e-6;
+}
+
 }  // namespace
+
+double self_cpu_seconds() {
+  rusage self{};
+  ::getrusage(RUSAGE_SELF, &self);
+  return cpu_seconds_of(self);
+}
 
 ChildProcess::ChildProcess(const std::vector<std::string>& argv, const std::string& stderr_path) {
   if (argv.empty()) throw Error("no program to start");
@@ -121,8 +133,7 @@ std::optional<int> ChildProcess::wait(std::chrono::milliseconds timeout) {
     const pid_t r = ::wait4(pid_, &raw, WNOHANG, &usage);
     if (r == pid_) {
       status_ = decode_status(raw);
-      cpu_seconds_ = double(usage.ru_utime.tv_sec + usage.ru_stime.tv_sec) +
-                     double(usage.ru_utime.tv_usec + usage.ru_stime.tv_usec) * 1e-6;
+      cpu_seconds_ = cpu_seconds_of(usage);
       while (pump(std::chrono::milliseconds(0)) && out_fd_ >= 0) {
         pollfd p{out_fd_, POLLIN, 0};
         if (::poll(&p, 1, 0) <= 0) break;

@@ -250,13 +250,11 @@ int replay(const Config& config, const Args& args, zmq::socket_t& pub, zmq::sock
     for (auto now = std::chrono::steady_clock::now(); now < due;
          now = std::chrono::steady_clock::now()) {
       const auto left = std::chrono::duration_cast<std::chrono::microseconds>(due - now);
-      if (left.count() < 1000 && now - last_poll < std::chrono::milliseconds(10)) {
-        std::this_thread::sleep_until(due);
-        break;
+      if (left.count() >= 1000 || now - last_poll >= std::chrono::milliseconds(10)) {
+        last_poll = now;
+        if (!poller.wait(std::chrono::milliseconds(left.count() / 1000))) goto stopped;
+        if (poller.readable(0)) subscribers += drain_subscriptions(pub);
       }
-      last_poll = now;
-      if (!poller.wait(std::chrono::milliseconds(left.count() / 1000))) goto stopped;
-      if (poller.readable(0)) subscribers += drain_subscriptions(pub);
       if (left.count() < 1000) {
         // Under a millisecond left: the poll's resolution; sleep the rest precisely.
         std::this_thread::sleep_until(due);

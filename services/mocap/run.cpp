@@ -2,8 +2,6 @@
 
 #include <signal.h>
 
-#include <sys/resource.h>
-
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -207,12 +205,6 @@ nlohmann::json run_pipeline(const Args& args) {
     for (auto& p : searcher_procs) v[2] += p->cpu_seconds_now();
     return v;
   };
-  auto self_cpu = [] {
-    rusage self{};
-    ::getrusage(RUSAGE_SELF, &self);
-    return double(self.ru_utime.tv_sec + self.ru_stime.tv_sec) +
-           double(self.ru_utime.tv_usec + self.ru_stime.tv_usec) * 1e-6;
-  };
   auto rss_of = [&] {
     nlohmann::json r = {{"ingest_kb", ingest->rss_kb()}, {"selector_kb", selector->rss_kb()}};
     long searchers_kb = 0, largest = 0;
@@ -231,7 +223,7 @@ nlohmann::json run_pipeline(const Args& args) {
   nlohmann::json rss_series = nlohmann::json::array(), rss_warm;
   std::optional<std::chrono::steady_clock::time_point> first_frame;
   const std::vector<double> cpu_start = cpu_of();
-  const double self_start = self_cpu();
+  const double self_start = self_cpu_seconds();
   std::vector<double> cpu_end = cpu_start;
   double self_end = self_start;
 
@@ -339,7 +331,7 @@ nlohmann::json run_pipeline(const Args& args) {
   }
   if (!quiet) std::fprintf(stderr, "\n");
   cpu_end = cpu_of();
-  self_end = self_cpu();
+  self_end = self_cpu_seconds();
   if (fault_on) {  // a fault still on at the end: undo it, so that the searcher stops cleanly
     if (fault_mode == "kill") {
       searcher_procs[faulted]->wait(std::chrono::milliseconds(1000));

@@ -52,6 +52,9 @@ class ChildProcess {
   double cpu_seconds_ = 0;
 };
 
+/// CPU time (user + system) this process has used so far, as ChildProcess counts a child's.
+double self_cpu_seconds();
+
 /// The directory of the running executable (to find the sibling service binaries).
 std::string executable_dir();
 
