@@ -215,14 +215,16 @@ Encoder::Bytes Encoder::frame(const FrameHeader& h, const Labeling& labeling,
 Encoder::Bytes Encoder::model(const Model& model, std::uint64_t id) {
   fbb_.Clear();
   const auto markers = fbb_.CreateVectorOfStrings(model.markers);
-  std::vector<flatbuffers::Offset<fb::PartDescription>> parts;
-  for (std::size_t p = 0; p < model.parts.size(); ++p) {
-    std::vector<std::uint16_t> ms, links;
-    for (int m : model.parts[p].markers) ms.push_back(static_cast<std::uint16_t>(m));
-    for (const auto& l : model.parts[p].links)
-      links.push_back(static_cast<std::uint16_t>(l.marker));
-    parts.push_back(fb::CreatePartDescription(fbb_, fbb_.CreateString(model.parts[p].name),
-                                              fbb_.CreateVector(ms), fbb_.CreateVector(links)));
+  auto& parts = part_offsets_;
+  parts.clear();
+  for (const Part& part : model.parts) {
+    const auto name = fbb_.CreateString(part.name);
+    indices_.clear();
+    for (const int m : part.markers) indices_.push_back(static_cast<std::uint16_t>(m));
+    const auto ms = fbb_.CreateVector(indices_);
+    indices_.clear();
+    for (const auto& l : part.links) indices_.push_back(static_cast<std::uint16_t>(l.marker));
+    parts.push_back(fb::CreatePartDescription(fbb_, name, ms, fbb_.CreateVector(indices_)));
   }
   const auto parts_vec = fbb_.CreateVector(parts);
   return finish(fb::Body::ModelDescription,

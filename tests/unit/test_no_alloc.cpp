@@ -129,7 +129,8 @@ TEST_CASE("a frame's messages are made and read without allocating once warmed u
   // What the searcher and the selector do with each frame besides labeling, in their order: the
   // searcher reads the cloud, searches every part with the shapes in use and makes its candidate
   // batch; the selector reads the batch, selects, makes the labeled frame (a client reads it)
-  // and learns, and every 8 frames makes a shape update, which the searcher reads and schedules.
+  // and learns, and every 8 frames makes a shape update, which the searcher reads and schedules;
+  // now and then the selector makes the model description it sends to its subscribers.
   const std::vector<std::vector<Vec3>> frames = perturbed_frames(11);
   const Model model = synth::model();
   const std::uint64_t model_id = wire::model_id(model);
@@ -154,7 +155,7 @@ TEST_CASE("a frame's messages are made and read without allocating once warmed u
   wire::FrameMessage frame;
   ShapeSnapshot snapshot;
   std::string detail;
-  std::size_t read = 0, labeled = 0, updates_read = 0;
+  std::size_t read = 0, labeled = 0, updates_read = 0, descriptions = 0;
   auto one_frame = [&](std::size_t k) {
     sent.frame = k;
     sent.points = frames[k % frames.size()];
@@ -200,6 +201,12 @@ TEST_CASE("a frame's messages are made and read without allocating once warmed u
       at_searcher.schedule(snapshot);
       ++updates_read;
     }
+    if (k % 50 == 0) {
+      const auto description = selector.model(model, model_id);
+      const wire::Received d = wire::open(description.data, description.size);
+      if (d.rejection == wire::Rejection::none && d.type() == fb::Body::ModelDescription)
+        ++descriptions;
+    }
   };
   // Buffers grow to the largest sizes the stream reaches (points, candidates, unlabeled points,
   // learnt exemplars), and no further: two passes over the frames warm them up (the second is
@@ -217,6 +224,7 @@ TEST_CASE("a frame's messages are made and read without allocating once warmed u
   CHECK(read == 3 * n);
   CHECK(labeled == 3 * n * model.markers.size());
   CHECK(updates_read >= 3 * n / 8 - 2);
+  CHECK(descriptions == (3 * n + 49) / 50);
   CHECK(counted == 0);
 }
 

@@ -105,7 +105,9 @@ class Encoder {
   std::vector<flatbuffers::Offset<fb::CandidateSet>> set_offsets_;
   std::vector<flatbuffers::Offset<fb::Candidate>> candidate_offsets_;
   std::vector<flatbuffers::Offset<fb::PartShape>> shape_offsets_;
-  std::vector<std::uint8_t> framed_;  ///< the FlatBuffer and its checksum
+  std::vector<flatbuffers::Offset<fb::PartDescription>> part_offsets_;
+  std::vector<std::uint16_t> indices_;  ///< a part's marker or link indices, as sent
+  std::vector<std::uint8_t> framed_;    ///< the FlatBuffer and its checksum
   std::uint64_t sender_;
   std::uint64_t sequence_ = 0;
 };
