@@ -5,7 +5,10 @@
 // source's stamp. The same processes, sockets and options as the pipeline (ingest, searchers,
 // selector, subscriber), without the labeling. CPU per frame counts all four roles, as the
 // pipeline's does.
-//   bench_floor [--workers N] [--rate HZ] [--duration S] [--bytes B] [--json]
+//   bench_floor [--workers N] [--rate HZ] [--duration S] [--bytes B] [--realtime-priority N]
+//               [--json]
+// --realtime-priority N: every process under SCHED_FIFO at priority N, as `mocap run` runs the
+// pipeline with the same option.
 #include <unistd.h>
 
 #include <algorithm>
@@ -18,6 +21,7 @@
 #include <thread>
 
 #include "mocap/args.hpp"
+#include "mocap/error.hpp"
 #include "mocap/eval.hpp"
 #include "mocap/net.hpp"
 #include "mocap/process.hpp"
@@ -128,6 +132,11 @@ int sink(const Args& a) {
 }
 
 int run(const Args& a) {
+  // Before any process or thread starts: they all inherit it.
+  if (const auto realtime = static_cast<int>(a.integer("realtime-priority", 0, 0, 98))) {
+    const std::string refused = use_realtime_priority(realtime);
+    if (!refused.empty()) throw Error("--realtime-priority: refused (" + refused + ")");
+  }
   const std::string bin = executable_dir() + "/bench_floor";
   const std::string src = "tcp://127.0.0.1:" + std::to_string(net::free_tcp_port());
   const std::string snk = "tcp://127.0.0.1:" + std::to_string(net::free_tcp_port());
@@ -219,7 +228,8 @@ int run(const Args& a) {
 int main(int argc, char** argv) {
   try {
     const Args a(argc, argv, 1,
-                 {"role", "source", "sink", "frames", "workers", "rate", "duration", "bytes"},
+                 {"role", "source", "sink", "frames", "workers", "rate", "duration", "bytes",
+                  "realtime-priority"},
                  {"json"});
     net::StopSignal::install();
     const std::string r = a.get_or("role", "run");

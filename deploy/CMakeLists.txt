@@ -38,7 +38,7 @@ install(CODE "
   set(MOCAP_UNIT_DOCDIR \"${CMAKE_INSTALL_DOCDIR}\")
   set(MOCAP_UNIT_DESTINATION \"${MOCAP_SYSTEMD_UNITDIR}\")")
 install(SCRIPT install_units.cmake)
-install(FILES systemd/curve.conf DESTINATION ${CMAKE_INSTALL_DATADIR}/mocap/systemd)
+install(FILES systemd/curve.conf systemd/realtime.conf DESTINATION ${CMAKE_INSTALL_DATADIR}/mocap/systemd)
 # Default configs: copy them to /etc/mocap/ (the units read /etc/mocap/mocap.json and
 # /etc/mocap/mocap.env); installed beside the models so that an upgrade never overwrites an
 # edited copy.

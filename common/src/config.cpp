@@ -18,7 +18,7 @@ struct Key {
   std::function<nlohmann::json(const Config&)> get;
   /// Stores a value; returns false when its type or range is wrong.
   std::function<bool(Config&, const nlohmann::json&)> set;
-  const char* kind;  ///< for messages: "a string", "a number"...
+  std::string kind;  ///< for messages: "a string", "a whole number in [0, 98]"...
 };
 
 Key text(const char* name, const char* help, std::string Config::*member) {
@@ -53,7 +53,7 @@ Key whole(const char* name, const char* help, Owner& (*owner)(Config&),
             owner(c).*member = static_cast<T>(n);
             return true;
           },
-          "a whole number in range"};
+          "a whole number in [" + std::to_string(min) + ", " + std::to_string(max) + "]"};
 }
 
 Key milliseconds(const char* name, const char* help, double Config::*member) {
@@ -100,6 +100,9 @@ const std::vector<Key>& keys() {
             &Config::max_pending, 1, 100000),
       whole("max_points", "clouds with more points are rejected", self, cself, &Config::max_points,
             1, 1000000),
+      whole("realtime_priority",
+            "SCHED_FIFO priority of every thread of the service (1-98); 0: normal scheduling", self,
+            cself, &Config::realtime_priority, 0, 98),
       text("metrics_bind",
            "HOST:PORT of this service's Prometheus metrics over HTTP (port 0: any; empty: off)",
            &Config::metrics_bind),

@@ -2,18 +2,25 @@
 
 #include <fcntl.h>
 #include <poll.h>
+#include <pthread.h>
+#include <sched.h>
 #include <signal.h>
 #include <sys/prctl.h>
 #include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
+#include <atomic>
 #include <cerrno>
 #include <climits>
 #include <cstdio>
 #include <cstring>
+#include <functional>
+#include <thread>
 
 #include "mocap/error.hpp"
+#include "mocap/net.hpp"
 
 namespace mocap {
 
@@ -37,6 +44,20 @@ double self_cpu_seconds() {
   rusage self{};
   ::getrusage(RUSAGE_SELF, &self);
   return cpu_seconds_of(self);
+}
+
+std::string use_realtime_priority(int priority) {
+  sched_param param{};
+  param.sched_priority = priority;
+  const int error = ::pthread_setschedparam(::pthread_self(), SCHED_FIFO, &param);
+  return error == 0 ? std::string() : std::string(std::strerror(error));
+}
+
+int realtime_priority_of(pid_t pid) {
+  const int policy = ::sched_getscheduler(pid);
+  if (policy != SCHED_FIFO && policy != SCHED_RR) return 0;
+  sched_param param{};
+  return ::sched_getparam(pid, &param) == 0 ? param.sched_priority : 0;
 }
 
 ChildProcess::ChildProcess(const std::vector<std::string>& argv, const std::string& stderr_path) {
@@ -199,6 +220,184 @@ std::string executable_dir() {
   std::string path(buf, static_cast<std::size_t>(n));
   const auto slash = path.rfind('/');
   return slash == std::string::npos ? "." : path.substr(0, slash);
+}
+
+std::size_t WakeProbe::Result::longer_than_ms(double ms) const {
+  return static_cast<std::size_t>(std::count_if(stalls.begin(), stalls.end(),
+                                                [ms](const Stall& s) { return s.late_ms() > ms; }));
+}
+
+namespace {
+
+std::int64_t monotonic_ns() {
+  timespec t{};
+  ::clock_gettime(CLOCK_MONOTONIC, &t);
+  return std::int64_t{t.tv_sec} * 1000000000 + t.tv_nsec;
+}
+
+/// One WakeProbe thread: pinned to `cpu`, at real-time priority if allowed, a wake-up a
+/// millisecond until `stop`.
+void probe_wake_ups(int cpu, const std::atomic<bool>& stop, WakeProbe::Result& seen) {
+  cpu_set_t one;
+  CPU_ZERO(&one);
+  CPU_SET(cpu, &one);
+  ::pthread_setaffinity_np(::pthread_self(), sizeof one, &one);
+  sched_param priority{};
+  priority.sched_priority = ::sched_get_priority_max(SCHED_FIFO);
+  seen.realtime = ::pthread_setschedparam(::pthread_self(), SCHED_FIFO, &priority) == 0;
+  seen.stalls.reserve(4096);
+  constexpr std::int64_t kPeriodNs = 1000000;
+  std::int64_t next = monotonic_ns() + kPeriodNs;
+  while (!stop.load(std::memory_order_relaxed)) {
+    const timespec at{static_cast<time_t>(next / 1000000000), static_cast<long>(next % 1000000000)};
+    while (::clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &at, nullptr) == EINTR) {
+    }
+    const std::int64_t now = monotonic_ns();
+    const std::int64_t late_ns = now - next;
+    ++seen.wakeups;
+    seen.max_late_us = std::max(seen.max_late_us, double(late_ns) * 1e-3);
+    if (late_ns > 1000000 && seen.stalls.size() < seen.stalls.capacity()) {
+      const std::int64_t wall = net::now_ns();
+      seen.stalls.push_back({wall - late_ns, wall});
+    }
+    // After a stall the next deadline is a period from now: one stall, one late wake-up.
+    next += kPeriodNs;
+    if (next <= now) next = now + kPeriodNs;
+  }
+}
+
+}  // namespace
+
+namespace {
+
+/// Runs the probe's threads, one per CPU in `cpus`, until `stop_fd` reads end of file; returns
+/// what they saw together.
+WakeProbe::Result probe_until_closed(const std::vector<int>& cpus, int stop_fd) {
+  std::atomic<bool> stop{false};
+  std::vector<WakeProbe::Result> seen(cpus.size());
+  std::vector<std::thread> threads;
+  for (std::size_t i = 0; i < cpus.size(); ++i) {
+    threads.emplace_back(probe_wake_ups, cpus[i], std::cref(stop), std::ref(seen[i]));
+  }
+  for (char byte;;) {
+    const ssize_t n = ::read(stop_fd, &byte, 1);
+    if (n == 0 || (n < 0 && errno != EINTR)) break;
+  }
+  stop = true;
+  WakeProbe::Result all;
+  all.realtime = true;
+  for (std::size_t i = 0; i < threads.size(); ++i) {
+    threads[i].join();
+    all.wakeups += seen[i].wakeups;
+    all.max_late_us = std::max(all.max_late_us, seen[i].max_late_us);
+    all.stalls.insert(all.stalls.end(), seen[i].stalls.begin(), seen[i].stalls.end());
+    all.realtime = all.realtime && seen[i].realtime;
+  }
+  std::sort(
+      all.stalls.begin(), all.stalls.end(),
+      [](const WakeProbe::Stall& a, const WakeProbe::Stall& b) { return a.from_ns < b.from_ns; });
+  return all;
+}
+
+/// The probe's result on its pipe: counts, then the stalls.
+struct ResultHead {
+  std::uint64_t wakeups, stalls;
+  double max_late_us;
+  std::uint8_t realtime;
+};
+
+bool write_all(int fd, const void* data, std::size_t size) {
+  const auto* p = static_cast<const char*>(data);
+  while (size > 0) {
+    const ssize_t n = ::write(fd, p, size);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) return false;
+    p += n;
+    size -= static_cast<std::size_t>(n);
+  }
+  return true;
+}
+
+bool read_all(int fd, void* data, std::size_t size) {
+  auto* p = static_cast<char*>(data);
+  while (size > 0) {
+    const ssize_t n = ::read(fd, p, size);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) return false;
+    p += n;
+    size -= static_cast<std::size_t>(n);
+  }
+  return true;
+}
+
+}  // namespace
+
+WakeProbe::WakeProbe() {
+  cpu_set_t allowed;
+  CPU_ZERO(&allowed);
+  if (::sched_getaffinity(0, sizeof allowed, &allowed) != 0) {
+    throw Error("sched_getaffinity: " + std::string(std::strerror(errno)));
+  }
+  std::vector<int> cpus;
+  for (int cpu = 0; cpu < CPU_SETSIZE; ++cpu) {
+    if (CPU_ISSET(cpu, &allowed)) cpus.push_back(cpu);
+  }
+  if (cpus.empty()) throw Error("no CPU to run the wake-up probe on");
+  // The probe is a process of its own: a thread of this one would stall whenever this process
+  // forks (fork holds the address space while it copies it), which the benchmarks do to start
+  // the services.
+  int stop_pipe[2], result_pipe[2];
+  if (::pipe2(stop_pipe, O_CLOEXEC) != 0) throw Error("pipe: " + std::string(std::strerror(errno)));
+  if (::pipe2(result_pipe, O_CLOEXEC) != 0) {
+    ::close(stop_pipe[0]);
+    ::close(stop_pipe[1]);
+    throw Error("pipe: " + std::string(std::strerror(errno)));
+  }
+  pid_ = ::fork();
+  if (pid_ < 0) {
+    for (int fd : {stop_pipe[0], stop_pipe[1], result_pipe[0], result_pipe[1]}) ::close(fd);
+    throw Error("fork: " + std::string(std::strerror(errno)));
+  }
+  if (pid_ == 0) {
+    ::prctl(PR_SET_PDEATHSIG, SIGKILL);
+    ::close(stop_pipe[1]);
+    ::close(result_pipe[0]);
+    const Result r = probe_until_closed(cpus, stop_pipe[0]);
+    const ResultHead head{r.wakeups, r.stalls.size(), r.max_late_us,
+                          r.realtime ? std::uint8_t{1} : std::uint8_t{0}};
+    const bool ok = write_all(result_pipe[1], &head, sizeof head) &&
+                    write_all(result_pipe[1], r.stalls.data(), r.stalls.size() * sizeof(Stall));
+    ::_exit(ok ? 0 : 1);
+  }
+  ::close(stop_pipe[0]);
+  ::close(result_pipe[1]);
+  stop_fd_ = stop_pipe[1];
+  result_fd_ = result_pipe[0];
+}
+
+WakeProbe::~WakeProbe() { stop(); }
+
+WakeProbe::Result WakeProbe::stop() {
+  if (result_) return *result_;
+  Result r;
+  ::close(stop_fd_);  // end of file: the probe stops and writes what it saw
+  ResultHead head{};
+  if (read_all(result_fd_, &head, sizeof head)) {
+    r.stalls.resize(head.stalls);
+    if (read_all(result_fd_, r.stalls.data(), r.stalls.size() * sizeof(Stall))) {
+      r.wakeups = head.wakeups;
+      r.max_late_us = head.max_late_us;
+      r.realtime = head.realtime != 0;
+    } else {
+      r.stalls.clear();
+    }
+  }
+  ::close(result_fd_);
+  int status = 0;
+  while (::waitpid(pid_, &status, 0) < 0 && errno == EINTR) {
+  }
+  result_ = r;
+  return r;
 }
 
 }  // namespace mocap

@@ -7,9 +7,28 @@
 
 #include "mocap/error.hpp"
 #include "mocap/net.hpp"
+#include "mocap/process.hpp"
 #include "mocap/synth.hpp"
 
 namespace mocap::net {
+
+namespace {
+
+/// Before the service makes any thread (its ZeroMQ context's among them), so that all inherit
+/// it. A process that already runs real-time (systemd's CPUSchedulingPolicy=, chrt) is left as
+/// it is; a refusal is said and the service runs on.
+void apply_realtime_priority(const std::string& service, int priority) {
+  if (priority <= 0 || realtime_priority_of(0) > 0) return;
+  const std::string refused = use_realtime_priority(priority);
+  if (!refused.empty()) {
+    log(service, "realtime_refused",
+        {{"priority", std::to_string(priority)},
+         {"error", refused + "; running at normal priority (needs CAP_SYS_NICE or an RLIMIT_RTPRIO "
+                             "that allows it)"}});
+  }
+}
+
+}  // namespace
 
 int run_service(int argc, const char* const* argv, const ServiceSpec& spec,
                 const std::function<int(const Args&, const Config&)>& body) {
@@ -28,6 +47,7 @@ int run_service(int argc, const char* const* argv, const ServiceSpec& spec,
       throw UsageError("unexpected argument \"" + args.positional().front() + "\"");
     }
     const Config config = load_config(args);
+    apply_realtime_priority(spec.name, config.realtime_priority);
     StopSignal::install();
     return body(args, config);
   } catch (const UsageError& e) {

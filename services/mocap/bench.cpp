@@ -38,6 +38,8 @@ floor) on one CPU.
                       1000,2000,3000,4000,5000,6000)
   --sustain-duration S  seconds each of those runs (default 30)
   --searchers LIST    pipeline shapes, as searcher processes (default: one per part, then 1)
+  --realtime-priority N  every process, the floor's and the pipeline's alike, under SCHED_FIFO
+                      at priority N (1-98; needs root or CAP_SYS_NICE; default 0: normal)
   --json              one JSON object on stdout
 )";
 
@@ -55,9 +57,30 @@ nlohmann::json pipeline(const std::vector<std::string>& words) {
   for (const auto& w : words) argv.push_back(w.c_str());
   const Args args(static_cast<int>(argv.size()), argv.data(), 2,
                   {"model", "replay", "rate", "duration", "searchers", "deadline-ms", "stale-ms",
-                   "frames", "logs", "latency-out", "latency-label"},
+                   "realtime-priority", "frames", "logs", "latency-out", "latency-label"},
                   {"loop", "json", "quiet"});
   return run_pipeline(args);
+}
+
+/// How many of a run's lost frames were lost in the machine's stalls: those of each gap in the
+/// frame numbers received (mocap run's "gaps") whose capture times come within stale_ms of a
+/// stall longer than stale_ms, which holds back every cloud a stalled process was to handle.
+std::uint64_t lost_in_stalls(const nlohmann::json& gaps, const WakeProbe::Result& machine,
+                             double stale_ms) {
+  const auto margin = static_cast<std::int64_t>(stale_ms * 1e6);
+  std::uint64_t lost = 0;
+  for (const auto& gap : gaps) {
+    const auto after = gap["after_capture_ns"].get<std::int64_t>();
+    const auto before = gap["before_capture_ns"].get<std::int64_t>();
+    for (const WakeProbe::Stall& stall : machine.stalls) {
+      if (stall.late_ms() > stale_ms && after < stall.to_ns + margin &&
+          before > stall.from_ns - margin) {
+        lost += gap["frames"].get<std::uint64_t>();
+        break;
+      }
+    }
+  }
+  return lost;
 }
 
 nlohmann::json floor_run(std::size_t workers, double rate, double duration, std::size_t bytes) {
@@ -195,6 +218,25 @@ int pipeline_bench(const Args& args, std::ostream& out) {
   const double sustain_duration = args.number("sustain-duration", 30, 1, 3600);
   const auto rates = args.numbers("rates", {240, 1000, 2000}, 1, 1e6);
   const auto sustain = args.numbers("sustain", {1000, 2000, 3000, 4000, 5000, 6000}, 1, 1e6);
+  // Set on this process, before the floor's and the pipeline's processes start: they inherit it.
+  const auto realtime = static_cast<int>(args.integer("realtime-priority", 0, 0, 98));
+  if (realtime > 0) {
+    const std::string refused = use_realtime_priority(realtime);
+    if (!refused.empty()) {
+      throw Error("--realtime-priority " + std::to_string(realtime) + ": refused (" + refused +
+                  "); run as root or with CAP_SYS_NICE");
+    }
+  }
+  if (!args.flag("json")) {
+    out << (realtime > 0 ? "scheduling: every process under SCHED_FIFO at priority " +
+                               std::to_string(realtime) + "\n"
+                         : std::string("scheduling: normal (SCHED_OTHER)\n"));
+  }
+  std::vector<std::string> run_args = in.run_args;
+  if (realtime > 0) {
+    run_args.push_back("--realtime-priority");
+    run_args.push_back(std::to_string(realtime));
+  }
   const double parts = static_cast<double>(in.model.parts.size());
   std::vector<std::size_t> shapes_tried;
   for (double n : args.numbers("searchers", {parts, 1}, 1, parts)) {
@@ -209,7 +251,7 @@ int pipeline_bench(const Args& args, std::ostream& out) {
     nlohmann::json shape = {{"searcher_processes", searchers}, {"rates", nlohmann::json::array()}};
     for (double rate : rates) {
       const nlohmann::json f = floor_run(searchers, rate, duration, cloud_bytes);
-      std::vector<std::string> words = in.run_args;
+      std::vector<std::string> words = run_args;
       for (const std::string& w : std::vector<std::string>{
                "--rate", std::to_string(rate), "--duration", std::to_string(duration),
                "--searchers", std::to_string(searchers), "--loop", "--quiet"}) {
@@ -259,45 +301,96 @@ int pipeline_bench(const Args& args, std::ostream& out) {
       }
       shape["rates"].push_back(row);
     }
-    // Highest rate sustained with no frame lost.
-    double best = 0;
+    // Highest rate sustained with no frame lost. A probe beside each run tells the machine's
+    // stalls from the pipeline's overload: a run whose every lost frame was lost in a stall of
+    // the machine longer than stale_ms does not end the search; a run that lost frames
+    // otherwise does.
+    double best = 0, kept_up = 0;
     nlohmann::json tried = nlohmann::json::array();
     for (double rate : sustain) {
-      std::vector<std::string> words = in.run_args;
+      std::vector<std::string> words = run_args;
       for (const std::string& w : std::vector<std::string>{
                "--rate", std::to_string(rate), "--duration", std::to_string(sustain_duration),
                "--searchers", std::to_string(searchers), "--loop", "--quiet"}) {
         words.push_back(w);
       }
+      WakeProbe probe;
       const nlohmann::json p = pipeline(words);
-      const bool ok = p["frames_lost"].get<std::uint64_t>() == 0 &&
-                      p["frames_offered"].get<double>() >= 0.95 * rate * sustain_duration;
+      const WakeProbe::Result machine = probe.stop();
+      const auto lost = p["frames_lost"].get<std::uint64_t>();
+      const auto skipped = p["frames_skipped_stale"].get<std::uint64_t>();
+      const double stale_ms = p["stale_ms"].get<double>();
+      const std::size_t stalls = machine.longer_than_ms(stale_ms);
+      // The probe outranks the pipeline only when the pipeline is not real-time itself: then
+      // the kernel's real-time throttling (sched_rt_runtime_us) stops both when the pipeline
+      // saturates the CPUs, and that stall is the pipeline's own.
+      const std::uint64_t in_stalls =
+          machine.realtime && realtime == 0 ? lost_in_stalls(p["gaps"], machine, stale_ms) : 0;
+      const bool ok =
+          lost == 0 && p["frames_offered"].get<double>() >= 0.95 * rate * sustain_duration;
+      const bool lost_only_in_stalls = !ok && lost > 0 && in_stalls == lost;
+      nlohmann::json stall_list = nlohmann::json::array();
+      for (const WakeProbe::Stall& st : machine.stalls) {
+        stall_list.push_back({{"from_ns", st.from_ns}, {"ms", st.late_ms()}});
+      }
       tried.push_back({{"rate_hz", rate},
                        {"frames_offered", p["frames_offered"]},
-                       {"frames_lost", p["frames_lost"]},
+                       {"frames_lost", lost},
+                       {"frames_skipped_stale", skipped},
+                       {"frames_lost_in_machine_stalls", in_stalls},
                        {"latency_us_p50", p["latency_us_p50"]},
                        {"latency_us_p99", p["latency_us_p99"]},
-                       {"sustained", ok}});
+                       {"latency_us_max", p["latency_us_max"]},
+                       {"machine_stalls",
+                        {{"wakeups", machine.wakeups},
+                         {"realtime", machine.realtime},
+                         {"max_late_us", machine.max_late_us},
+                         {"longer_than_stale_ms", stalls},
+                         {"over_1ms", stall_list}}},
+                       {"gaps", p["gaps"]},
+                       {"sustained", ok},
+                       {"lost_only_in_machine_stalls", lost_only_in_stalls}});
       if (!args.flag("json")) {
-        char buf[256];
-        std::snprintf(buf, sizeof buf,
-                      "%2zu searcher(s) %5.0f Hz for %.0f s: offered %llu lost %llu p50 %.0f us "
-                      "p99 %.0f us -> %s\n",
-                      searchers, rate, sustain_duration,
-                      static_cast<unsigned long long>(p["frames_offered"].get<std::uint64_t>()),
-                      static_cast<unsigned long long>(p["frames_lost"].get<std::uint64_t>()),
-                      p["latency_us_p50"].get<double>(), p["latency_us_p99"].get<double>(),
-                      ok ? "sustained" : "not sustained");
+        char buf[512];
+        std::snprintf(
+            buf, sizeof buf,
+            "%2zu searcher(s) %5.0f Hz for %.0f s: offered %llu lost %llu (%llu skipped as "
+            "stale, %llu in the machine's stalls) p50 %.0f us p99 %.0f us max %.0f us | "
+            "machine: %zu stall(s) over %.0f ms, longest %.1f ms%s -> %s\n",
+            searchers, rate, sustain_duration,
+            static_cast<unsigned long long>(p["frames_offered"].get<std::uint64_t>()),
+            static_cast<unsigned long long>(lost), static_cast<unsigned long long>(skipped),
+            static_cast<unsigned long long>(in_stalls), p["latency_us_p50"].get<double>(),
+            p["latency_us_p99"].get<double>(), p["latency_us_max"].get<double>(), stalls, stale_ms,
+            machine.max_late_us * 1e-3,
+            !machine.realtime ? " (probe not at real-time priority: not told apart)"
+            : realtime > 0    ? " (with the kernel's real-time throttling: not told apart)"
+                              : "",
+            ok                    ? "sustained"
+            : lost_only_in_stalls ? "not sustained, frames lost only in the machine's stalls"
+                                  : "not sustained");
         out << buf << std::flush;
       }
-      if (!ok) break;
-      best = rate;
+      if (ok) best = rate;
+      if (!ok && !lost_only_in_stalls) break;
+      kept_up = rate;
+    }
+    if (!args.flag("json")) {
+      char buf[256];
+      std::snprintf(buf, sizeof buf,
+                    "%2zu searcher(s): highest rate sustained with no frame lost %.0f Hz; kept "
+                    "up, losing frames only in the machine's stalls, to %.0f Hz\n",
+                    searchers, best, kept_up);
+      out << buf << std::flush;
     }
     shape["sustained"] = tried;
     shape["highest_sustained_hz"] = best;
+    shape["highest_kept_up_hz"] = kept_up;
     shapes.push_back(shape);
   }
-  if (args.flag("json")) out << nlohmann::json({{"shapes", shapes}}).dump() << "\n";
+  if (args.flag("json")) {
+    out << nlohmann::json({{"realtime_priority", realtime}, {"shapes", shapes}}).dump() << "\n";
+  }
   return 0;
 }
 

@@ -38,6 +38,9 @@ and ends with a summary; Ctrl-C stops everything.
   --searchers N       searcher processes; the parts are split over them (default: one per part)
   --deadline-ms MS    the selector's deadline after each cloud (default 5)
   --stale-ms MS       searchers and selector skip clouds this much late (default 5)
+  --realtime-priority N  run every process of the pipeline, this one (the subscriber) included,
+                      under SCHED_FIFO at priority N (1-98; needs root or CAP_SYS_NICE); refused,
+                      it says so and runs at normal priority (default 0: normal scheduling)
   --logs DIR          write each service's log to DIR/<service>.log (default: a temporary
                       directory, removed at the end unless a service failed)
   --latency-out FILE  also write every frame's latency to FILE (JSON, for the plots)
@@ -118,6 +121,16 @@ nlohmann::json run_pipeline(const Args& args) {
   const double stale_ms = args.number("stale-ms", config.stale_ms, 0, 60000);
   const bool quiet = args.flag("quiet");
   const std::string bin = executable_dir();
+  // Set here, before any child or thread starts: every service and this process's ZeroMQ
+  // threads inherit it.
+  const auto realtime = static_cast<int>(args.integer("realtime-priority", 0, 0, 98));
+  if (realtime > 0 && realtime_priority_of(0) == 0) {
+    const std::string refused = use_realtime_priority(realtime);
+    if (!refused.empty()) {
+      std::fprintf(stderr, "mocap run: real-time priority %d refused (%s); normal priority\n",
+                   realtime, refused.c_str());
+    }
+  }
 
   const net::LoopbackEndpoints endpoints = net::LoopbackEndpoints::pick();
   const std::string& frames = endpoints.frames;
@@ -199,6 +212,14 @@ nlohmann::json run_pipeline(const Args& args) {
   if (args.flag("loop")) ingest_args.push_back("--loop");
   auto ingest = start("mocap-ingest", "mocap-ingest", ingest_args);
   wait_ready(*ingest, "mocap-ingest", log_of("mocap-ingest"));
+  // Which processes run real-time: this one and each service, as the kernel reports them.
+  std::size_t realtime_processes = realtime_priority_of(0) > 0 ? 1 : 0;
+  for (const ChildProcess* c : {ingest.get(), selector.get()}) {
+    if (realtime_priority_of(c->pid()) > 0) ++realtime_processes;
+  }
+  for (auto& p : searcher_procs) {
+    if (realtime_priority_of(p->pid()) > 0) ++realtime_processes;
+  }
   // CPU is counted from here (start-up, e.g. loading and calibrating the model, is left out).
   auto cpu_of = [&] {
     std::vector<double> v = {ingest->cpu_seconds_now(), selector->cpu_seconds_now(), 0};
@@ -231,6 +252,16 @@ nlohmann::json run_pipeline(const Args& args) {
   std::vector<double> latency, hop_ingest, hop_label, hop_deliver, stage_search, stage_select,
       stage_communication;
   std::uint64_t received = 0, labeled_frames_with_truth = 0;
+  // Where frames were lost: each gap in the frame numbers received, as the capture stamps of the
+  // frames either side of it and how many it held (the first kMostGaps gaps).
+  struct Gap {
+    std::int64_t after_ns, before_ns;
+    std::uint64_t frames;
+  };
+  constexpr std::size_t kMostGaps = 1000;
+  std::vector<Gap> gaps;
+  std::optional<std::uint64_t> newest_frame;
+  std::int64_t newest_capture_ns = 0;
   const std::vector<Vec3> no_removed;
   auto last_progress = std::chrono::steady_clock::now();
   auto last_frame = std::chrono::steady_clock::now();
@@ -286,6 +317,13 @@ nlohmann::json run_pipeline(const Args& args) {
       ++received;
       latency.push_back(f->latency_us());
       const auto& h = f->message.header;
+      if (newest_frame && h.frame > *newest_frame + 1 && gaps.size() < kMostGaps) {
+        gaps.push_back({newest_capture_ns, h.capture_ns, h.frame - *newest_frame - 1});
+      }
+      if (!newest_frame || h.frame > *newest_frame) {
+        newest_frame = h.frame;
+        newest_capture_ns = h.capture_ns;
+      }
       hop_ingest.push_back(double(h.cloud_send_ns - h.capture_ns) / 1000.0);
       hop_label.push_back(double(h.publish_ns - h.cloud_send_ns) / 1000.0);
       hop_deliver.push_back(double(f->received_ns - h.publish_ns) / 1000.0);
@@ -406,6 +444,16 @@ nlohmann::json run_pipeline(const Args& args) {
       {"subscriber_gaps", sub.stats().gaps},
       {"interrupted", interrupted},
   };
+  s["realtime"] = {{"priority_asked", realtime},
+                   {"processes", realtime_processes},
+                   {"of", searcher_procs.size() + 3}};
+  nlohmann::json gap_list = nlohmann::json::array();
+  for (const Gap& g : gaps) {
+    gap_list.push_back({{"after_capture_ns", g.after_ns},
+                        {"before_capture_ns", g.before_ns},
+                        {"frames", g.frames}});
+  }
+  s["gaps"] = gap_list;
   nlohmann::json processes = nlohmann::json::array();
   processes.push_back(ingest_summary);
   for (auto& p : searcher_procs) processes.push_back(summary_of(*p));

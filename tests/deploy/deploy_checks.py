@@ -232,6 +232,7 @@ def cmd_verify(args):
         for f in [os.path.join(unit_dir, u) for u in UNITS] + [
                 os.path.join(config_dir, c) for c in ("mocap.json", "mocap.env")] + [
                 os.path.join(prefix, "share/mocap/systemd/curve.conf"),
+                os.path.join(prefix, "share/mocap/systemd/realtime.conf"),
                 os.path.join(prefix, "share/mocap/models")] + [
                 os.path.join(prefix, "bin", p) for p in SERVICES]:
             checks.check(os.path.exists(f), f"cmake --install did not install {f}")
@@ -244,6 +245,10 @@ def cmd_verify(args):
         os.makedirs(dropin)
         shutil.copy(os.path.join(prefix, "share/mocap/systemd/curve.conf"), dropin)
         verify_units(checks, unit_dir, "with curve.conf")
+        shutil.copy(os.path.join(prefix, "share/mocap/systemd/realtime.conf"), dropin)
+        verify_units(checks, unit_dir, "with curve.conf and realtime.conf")
+        policy = unit_lines(os.path.join(dropin, "realtime.conf"), "CPUSchedulingPolicy")
+        checks.check(policy == ["fifo"], f"realtime.conf: CPUSchedulingPolicy={policy}, not fifo")
         for line in unit_lines(os.path.join(dropin, "curve.conf"), "Environment"):
             name, _, value = line.partition("=")
             for program in UNIT_SERVICES.values():

@@ -8,6 +8,7 @@
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <thread>
 
 #include "commands.hpp"
 #include "e2e.hpp"
@@ -150,6 +151,45 @@ TEST_CASE("mocap run: the one-command pipeline on the built-in subject, lossless
   CHECK(s["accuracy"].get<double>() == 1.0);
   CHECK(s["wrong_rate"].get<double>() == 0.0);
   CHECK(s["latency_us_p50"].get<double>() > 0);
+}
+
+TEST_CASE("mocap run --realtime-priority: every process real-time where allowed, still lossless") {
+  // Whether this system lets this user use real-time priority (root or CAP_SYS_NICE): asked in
+  // a thread of its own, which ends with it.
+  bool allowed = false;
+  std::thread([&] { allowed = use_realtime_priority(10).empty(); }).join();
+  ChildProcess run({bin("mocap"), "run", "--frames", "240", "--rate", scaled_hz(240), "--searchers",
+                    "3", "--realtime-priority", "10", "--deadline-ms", scaled_ms(2000),
+                    "--stale-ms", scaled_ms(2000), "--json", "--quiet"});
+  REQUIRE(run.wait(scaled(seconds(120))) == 0);
+  REQUIRE(!run.lines().empty());
+  const auto s = nlohmann::json::parse(run.lines().back());
+  CHECK(s["realtime"]["priority_asked"] == 10);
+  CHECK(s["realtime"]["of"] == 6);  // this process, the ingest, the selector, 3 searchers
+  // Refused, the run says so and goes on at normal priority.
+  CHECK(s["realtime"]["processes"] == (allowed ? 6 : 0));
+  CHECK(s["frames_lost"] == 0);
+  CHECK(s["accuracy"].get<double>() == 1.0);
+}
+
+TEST_CASE("a service refused real-time priority says why and runs on at normal priority") {
+  // setpriv (util-linux) takes CAP_SYS_NICE from what the service may have, even as root.
+  if (::access("/usr/bin/setpriv", X_OK) != 0) {
+    MESSAGE("no /usr/bin/setpriv: not checked");
+    return;
+  }
+  const std::string log = fs::temp_directory_path() / "mocap_test_realtime_refused.log";
+  std::remove(log.c_str());
+  ChildProcess searcher({"/usr/bin/setpriv", "--bounding-set=-sys_nice", bin("mocap-searcher"),
+                         "--realtime-priority", "10", "--list-parts"},
+                        log);
+  CHECK(searcher.wait(scaled(seconds(30))) == 0);
+  CHECK(!searcher.lines().empty());  // the parts, listed as without the option
+  std::ifstream in(log);
+  const std::string said((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  CHECK(said.find("event=realtime_refused priority=10") != std::string::npos);
+  CHECK(said.find("running at normal priority") != std::string::npos);
+  std::remove(log.c_str());
 }
 
 namespace {

@@ -53,8 +53,15 @@ TEST_CASE("an unknown or mistyped key is an error naming the file and the key") 
   CHECK_THROWS_AS(load_config(args_of({"--config", typed})), ConfigError);
   std::remove(typed.c_str());
   const std::string range = write_temp(R"({"tcp_keepalive": 2})");
-  CHECK_THROWS_AS(load_config(args_of({"--config", range})), ConfigError);
+  try {
+    load_config(args_of({"--config", range}));
+    FAIL("no error");
+  } catch (const ConfigError& e) {
+    CHECK(std::string(e.what()).find("a whole number in [0, 1], not 2") != std::string::npos);
+  }
   std::remove(range.c_str());
+  CHECK(load_config(args_of({"--realtime-priority", "98"})).realtime_priority == 98);
+  CHECK_THROWS_AS(load_config(args_of({"--realtime-priority", "99"})), ConfigError);
   CHECK_THROWS_AS(load_config(args_of({"--rcvhwm", "lots"})), UsageError);
   CHECK_THROWS_AS(args_of({"--no-such-key", "1"}), UsageError);
 }

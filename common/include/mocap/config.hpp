@@ -57,6 +57,11 @@ struct Config {
   /// Clouds with more points are rejected: the distance table is points x points (2000 points:
   /// 16 MB a searcher), far above any real scene (8 subjects with ghosts: about 500).
   int max_points = 2000;
+  /// Every thread of the service runs under SCHED_FIFO at this priority (1-98): woken by a
+  /// message, it runs at once and to the end of its work instead of waiting out the time slices
+  /// of other processes. 0: the normal scheduler. Needs CAP_SYS_NICE or an RLIMIT_RTPRIO that
+  /// allows it; refused, the service says so and runs on at normal priority.
+  int realtime_priority = 0;
 
   std::string metrics_bind;      ///< Prometheus text on http://HOST:PORT/metrics; empty: off
   std::string status_endpoints;  ///< mocap status: every service's metrics HOST:PORT, with commas

@@ -1,7 +1,9 @@
 #pragma once
 
 #include <sys/types.h>
+
 #include <chrono>
+#include <cstdint>
 #include <optional>
 #include <string>
 #include <vector>
@@ -57,5 +59,51 @@ double self_cpu_seconds();
 
 /// The directory of the running executable (to find the sibling service binaries).
 std::string executable_dir();
+
+/// Puts the calling thread, and so the threads it starts from then on, under SCHED_FIFO at
+/// `priority` (1-99). Returns an empty string, or why the system refused (without CAP_SYS_NICE
+/// or a high enough RLIMIT_RTPRIO: "Operation not permitted").
+std::string use_realtime_priority(int priority);
+
+/// Whether process `pid` (0: the calling thread) runs under a real-time policy (SCHED_FIFO or
+/// SCHED_RR), and at which priority; 0 when it does not, or cannot be asked.
+int realtime_priority_of(pid_t pid);
+
+/// How late this machine wakes a thread that asked to run, as cyclictest measures it: a process
+/// of its own, with a thread per CPU this process may run on, each pinned there and at real-time
+/// priority where the system allows it, sleeps to a deadline every millisecond and records how
+/// late each wake-up came. At real-time priority the other processes' load does not delay it,
+/// so a late wake-up is the machine's own stall: a hypervisor that stopped the virtual CPU, or
+/// the kernel. A benchmark runs it beside what it measures to tell the machine's stalls from its
+/// own overload. (A wake-up that finds no probe result, its process gone, leaves all at 0.)
+class WakeProbe {
+ public:
+  /// A wake-up over 1 ms late: from its deadline to when it came, on the system clock (as the
+  /// messages' stamps, net::now_ns()).
+  struct Stall {
+    std::int64_t from_ns = 0, to_ns = 0;
+    double late_ms() const { return double(to_ns - from_ns) * 1e-6; }
+  };
+  struct Result {
+    std::uint64_t wakeups = 0;
+    double max_late_us = 0;
+    std::vector<Stall> stalls;  ///< in order of time
+    bool realtime = false;      ///< every thread ran at real-time priority
+    /// Stalls longer than `ms`.
+    std::size_t longer_than_ms(double ms) const;
+  };
+  WakeProbe();  ///< starts the threads; throws Error when none can start
+  ~WakeProbe();
+  WakeProbe(const WakeProbe&) = delete;
+  WakeProbe& operator=(const WakeProbe&) = delete;
+  /// Stops the threads (once) and returns what they saw.
+  Result stop();
+
+ private:
+  pid_t pid_ = -1;
+  int stop_fd_ = -1;    ///< closed to stop the probe
+  int result_fd_ = -1;  ///< where it writes what it saw
+  std::optional<Result> result_;
+};
 
 }  // namespace mocap
