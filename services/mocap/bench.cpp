@@ -27,9 +27,12 @@ pipeline at 240 Hz, one searcher process per part), next to the original's figur
 pipeline: the whole pipeline at several offered rates, each next to the ZeroMQ floor measured in
 the same run (bench_floor: the same processes and socket pattern with no work), then the
 highest rate sustained with no frame lost; for one searcher process per part and for one
-searcher process serving all parts. Every process it starts inherits its CPU affinity:
-`taskset -c 0 mocap bench pipeline --searchers 1` measures the one-searcher chain (and its
-floor) on one CPU.
+searcher process serving all parts. Beside each sustained run a probe (a real-time thread per
+CPU, waking every millisecond) records the machine's own stalls; frames lost within stale_ms of
+a stall longer than stale_ms are counted as lost in the machine's stalls, and a run that lost
+frames only so does not end the search ("kept up"). Every process it starts inherits its CPU
+affinity: `taskset -c 0 mocap bench pipeline --searchers 1` measures the one-searcher chain
+(and its floor) on one CPU.
   --model FILE        model (default: the built-in subject's)
   --trial FILE        labeled trial to replay (default: the built-in subject, 2400 frames)
   --duration S        seconds per pipeline run (default 10)

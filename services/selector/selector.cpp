@@ -93,6 +93,7 @@ class Selector {
       p->early.reserve(model_.parts.size());
       free_.push_back(std::move(p));
     }
+    pending_.reserve(free_.size());
   }
 
   int run();
@@ -134,7 +135,9 @@ class Selector {
   wire::Encoder enc_;
   wire::Encoder updates_enc_;  ///< its own numbering: sequences count per socket
   zmq::socket_t* pub_ = nullptr;
-  std::deque<std::unique_ptr<Pending>> pending_;  ///< by frame number, oldest first
+  /// By frame number, oldest first. A vector with room for every frame held, not a deque: a
+  /// deque used as a queue makes and frees a block every 64 frames (heaptrack).
+  std::vector<std::unique_ptr<Pending>> pending_;
   std::vector<std::unique_ptr<Pending>> free_;
   std::uint64_t stream_ = 0;
   bool have_stream_ = false;
@@ -202,10 +205,8 @@ void Selector::on_cloud(const wire::Received& r) {
       net::log(kName, "stream_changed", {{"abandoned", std::to_string(pending_.size())}});
     }
     // A new source run: its frame numbers start again; nothing of the old one is kept.
-    while (!pending_.empty()) {
-      release(std::move(pending_.front()));
-      pending_.pop_front();
-    }
+    for (auto& p : pending_) release(std::move(p));
+    pending_.clear();
     stream_ = in.stream();
     have_stream_ = true;
     have_published_ = false;
@@ -352,7 +353,7 @@ void Selector::flush(Clock::time_point now) {
       break;
     }
     release(std::move(pending_.front()));
-    pending_.pop_front();
+    pending_.erase(pending_.begin());
   }
 }
 
