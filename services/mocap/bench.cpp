@@ -43,6 +43,8 @@ affinity: `taskset -c 0 mocap bench pipeline --searchers 1` measures the one-sea
   --searchers LIST    pipeline shapes, as searcher processes (default: one per part, then 1)
   --realtime-priority N  every process, the floor's and the pipeline's alike, under SCHED_FIFO
                       at priority N (1-98; needs root or CAP_SYS_NICE; default 0: normal)
+  --stale-ms MS       the pipeline's staleness limit (mocap run's; default 5): how late a
+                      cloud may be before the searchers and the selector skip it
   --json              one JSON object on stdout
 )";
 
@@ -239,6 +241,10 @@ int pipeline_bench(const Args& args, std::ostream& out) {
   if (realtime > 0) {
     run_args.push_back("--realtime-priority");
     run_args.push_back(std::to_string(realtime));
+  }
+  if (auto stale = args.get("stale-ms")) {
+    run_args.push_back("--stale-ms");
+    run_args.push_back(*stale);
   }
   const double parts = static_cast<double>(in.model.parts.size());
   std::vector<std::size_t> shapes_tried;

@@ -278,7 +278,7 @@ int run(int argc, const char* const* argv, std::ostream& out, std::ostream& err)
       {"bench",
        kBenchHelp,
        {"model", "trial", "duration", "rates", "sustain", "sustain-duration", "searchers",
-        "realtime-priority"},
+        "realtime-priority", "stale-ms"},
        {"json"},
        bench_command,
        false},

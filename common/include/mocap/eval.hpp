@@ -49,6 +49,8 @@ class Scorer {
   void add(const Labeling& labeling, const std::vector<int>& truth,
            const std::vector<Vec3>& removed, double micros);
   EvalResult finish();
+  /// Makes room for `frames` frames' records, so that adding them does not grow a buffer.
+  void reserve(std::size_t frames) { micros_.reserve(frames); }
   /// Counts so far (times not yet summarised), for progress reports.
   const EvalResult& partial() const { return result_; }
 
