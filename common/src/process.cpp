@@ -266,10 +266,6 @@ void probe_wake_ups(int cpu, const std::atomic<bool>& stop, WakeProbe::Result& s
   }
 }
 
-}  // namespace
-
-namespace {
-
 /// Runs the probe's threads, one per CPU in `cpus`, until `stop_fd` reads end of file; returns
 /// what they saw together.
 WakeProbe::Result probe_until_closed(const std::vector<int>& cpus, int stop_fd) {
@@ -306,10 +302,12 @@ struct ResultHead {
   std::uint8_t realtime;
 };
 
-bool write_all(int fd, const void* data, std::size_t size) {
-  const auto* p = static_cast<const char*>(data);
+/// All `size` bytes through `io` (::read or ::write), through short transfers and EINTR; false
+/// at an error or at end of file.
+template <typename Io, typename Byte>
+bool transfer_all(Io io, int fd, Byte* p, std::size_t size) {
   while (size > 0) {
-    const ssize_t n = ::write(fd, p, size);
+    const ssize_t n = io(fd, p, size);
     if (n < 0 && errno == EINTR) continue;
     if (n <= 0) return false;
     p += n;
@@ -318,16 +316,12 @@ bool write_all(int fd, const void* data, std::size_t size) {
   return true;
 }
 
+bool write_all(int fd, const void* data, std::size_t size) {
+  return transfer_all(::write, fd, static_cast<const char*>(data), size);
+}
+
 bool read_all(int fd, void* data, std::size_t size) {
-  auto* p = static_cast<char*>(data);
-  while (size > 0) {
-    const ssize_t n = ::read(fd, p, size);
-    if (n < 0 && errno == EINTR) continue;
-    if (n <= 0) return false;
-    p += n;
-    size -= static_cast<std::size_t>(n);
-  }
-  return true;
+  return transfer_all(::read, fd, static_cast<char*>(data), size);
 }
 
 }  // namespace

@@ -253,14 +253,15 @@ nlohmann::json run_pipeline(const Args& args) {
       stage_communication;
   // Room for every frame's records from the start when the run's length is known, as the
   // floor's subscriber has: a buffer that doubles while frames flow stalls this process, the
-  // subscriber, for milliseconds once it is large (at 4000 Hz, 11 ms at frame 65,536: the page
-  // faults of eight new buffers), and that shows in the latency it measures.
+  // subscriber, for milliseconds once it is large (at 4000 Hz, 11 ms at frame 65,536: eight
+  // buffers copied into new, untouched memory), and that shows in the latency it measures.
+  // Reserved memory is only made resident as frames fill it.
   const double expected_frames =
       args.get("frames") ? args.number("frames", 0, 0, 1e9)
       : args.get("duration")
           ? args.number("rate", 240, 0, 1e6) * args.number("duration", 0, 0, 1e7) * 1.01 + 16
           : 0;
-  const auto records = static_cast<std::size_t>(std::min(expected_frames, double(1 << 26)));
+  const auto records = static_cast<std::size_t>(std::min(expected_frames, double(1 << 24)));
   for (auto* v : {&latency, &hop_ingest, &hop_label, &hop_deliver, &stage_search, &stage_select,
                   &stage_communication}) {
     v->reserve(records);

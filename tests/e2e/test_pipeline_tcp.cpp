@@ -173,9 +173,11 @@ TEST_CASE("mocap run --realtime-priority: every process real-time where allowed,
 }
 
 TEST_CASE("a service refused real-time priority says why and runs on at normal priority") {
-  // setpriv (util-linux) takes CAP_SYS_NICE from what the service may have, even as root.
-  if (::access("/usr/bin/setpriv", X_OK) != 0) {
-    MESSAGE("no /usr/bin/setpriv: not checked");
+  // setpriv (util-linux) takes CAP_SYS_NICE from what the service may have, even as root. It
+  // needs CAP_SETPCAP for that, which a container may not give.
+  ChildProcess can_drop({"/usr/bin/setpriv", "--bounding-set=-sys_nice", "/bin/true"});
+  if (can_drop.wait(seconds(10)) != 0) {
+    MESSAGE("setpriv cannot drop CAP_SYS_NICE here: not checked");
     return;
   }
   const std::string log = fs::temp_directory_path() / "mocap_test_realtime_refused.log";
@@ -184,7 +186,7 @@ TEST_CASE("a service refused real-time priority says why and runs on at normal p
                          "--realtime-priority", "10", "--list-parts"},
                         log);
   CHECK(searcher.wait(scaled(seconds(30))) == 0);
-  CHECK(!searcher.lines().empty());  // the parts, listed as without the option
+  CHECK(!searcher.lines().empty());  // the parts, listed as they are without the option
   std::ifstream in(log);
   const std::string said((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   CHECK(said.find("event=realtime_refused priority=10") != std::string::npos);

@@ -75,7 +75,8 @@ int realtime_priority_of(pid_t pid);
 /// late each wake-up came. At real-time priority the other processes' load does not delay it,
 /// so a late wake-up is the machine's own stall: a hypervisor that stopped the virtual CPU, or
 /// the kernel. A benchmark runs it beside what it measures to tell the machine's stalls from its
-/// own overload. (A wake-up that finds no probe result, its process gone, leaves all at 0.)
+/// own overload. If the probe's process dies before it reports, stop() returns a result of
+/// zeros (`realtime` false), which tells nothing apart.
 class WakeProbe {
  public:
   /// A wake-up over 1 ms late: from its deadline to when it came, on the system clock (as the
