@@ -338,6 +338,9 @@ int pipeline_bench(const Args& args, std::ostream& out) {
       const bool ok =
           lost == 0 && p["frames_offered"].get<double>() >= 0.95 * rate * sustain_duration;
       const bool lost_only_in_stalls = !ok && lost > 0 && in_stalls == lost;
+      // The kernel's real-time throttling shows as a stall in most seconds of the run (it stops
+      // real-time tasks for what is left of a second once they used 95 % of it).
+      const bool throttled = realtime > 0 && double(stalls) >= 0.5 * sustain_duration;
       nlohmann::json stall_list = nlohmann::json::array();
       for (const WakeProbe::Stall& st : machine.stalls) {
         stall_list.push_back({{"from_ns", st.from_ns}, {"ms", st.late_ms()}});
@@ -355,6 +358,7 @@ int pipeline_bench(const Args& args, std::ostream& out) {
                          {"realtime", machine.realtime},
                          {"max_late_us", machine.max_late_us},
                          {"longer_than_stale_ms", stalls},
+                         {"throttled", throttled},
                          {"over_1ms", stall_list}}},
                        {"gaps", p["gaps"]},
                        {"sustained", ok},
@@ -373,6 +377,7 @@ int pipeline_bench(const Args& args, std::ostream& out) {
             p["latency_us_p99"].get<double>(), p["latency_us_max"].get<double>(), stalls, stale_ms,
             machine.max_late_us * 1e-3,
             !machine.realtime ? " (probe not at real-time priority: not told apart)"
+            : throttled       ? " (a stall in most seconds: the kernel's real-time throttling)"
             : realtime > 0    ? " (with the kernel's real-time throttling: not told apart)"
                               : "",
             ok                    ? "sustained"
