@@ -53,6 +53,11 @@ std::string use_realtime_priority(int priority) {
   return error == 0 ? std::string() : std::string(std::strerror(error));
 }
 
+std::string use_realtime_priority_unless_set(int priority) {
+  if (priority <= 0 || realtime_priority_of(0) > 0) return {};
+  return use_realtime_priority(priority);
+}
+
 int realtime_priority_of(pid_t pid) {
   const int policy = ::sched_getscheduler(pid);
   if (policy != SCHED_FIFO && policy != SCHED_RR) return 0;

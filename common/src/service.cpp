@@ -15,11 +15,10 @@ namespace mocap::net {
 namespace {
 
 /// Before the service makes any thread (its ZeroMQ context's among them), so that all inherit
-/// it. A process that already runs real-time (systemd's CPUSchedulingPolicy=, chrt) is left as
-/// it is; a refusal is said and the service runs on.
+/// it. A process that already runs real-time is left as it is; a refusal is said and the
+/// service runs on.
 void apply_realtime_priority(const std::string& service, int priority) {
-  if (priority <= 0 || realtime_priority_of(0) > 0) return;
-  const std::string refused = use_realtime_priority(priority);
+  const std::string refused = use_realtime_priority_unless_set(priority);
   if (!refused.empty()) {
     log(service, "realtime_refused",
         {{"priority", std::to_string(priority)},

@@ -124,12 +124,9 @@ nlohmann::json run_pipeline(const Args& args) {
   // Set here, before any child or thread starts: every service and this process's ZeroMQ
   // threads inherit it.
   const auto realtime = static_cast<int>(args.integer("realtime-priority", 0, 0, 98));
-  if (realtime > 0 && realtime_priority_of(0) == 0) {
-    const std::string refused = use_realtime_priority(realtime);
-    if (!refused.empty()) {
-      std::fprintf(stderr, "mocap run: real-time priority %d refused (%s); normal priority\n",
-                   realtime, refused.c_str());
-    }
+  if (const std::string refused = use_realtime_priority_unless_set(realtime); !refused.empty()) {
+    std::fprintf(stderr, "mocap run: real-time priority %d refused (%s); normal priority\n",
+                 realtime, refused.c_str());
   }
 
   const net::LoopbackEndpoints endpoints = net::LoopbackEndpoints::pick();

@@ -40,18 +40,24 @@ TEST_CASE("stalls longer than a limit are counted") {
 TEST_CASE("a thread put under real-time priority, and the threads it starts, report it") {
   // In a thread of its own, so that the test's main thread keeps its normal priority.
   std::string refused;
-  int own = -1, started = -1;
+  int own = -1, started = -1, kept = -1;
   std::thread([&] {
+    CHECK(use_realtime_priority_unless_set(0).empty());  // 0: nothing asked, nothing done
+    CHECK(realtime_priority_of(0) == 0);
     refused = use_realtime_priority(10);
     own = realtime_priority_of(0);
     std::thread([&] { started = realtime_priority_of(0); }).join();
+    use_realtime_priority_unless_set(20);  // already real-time (or refused): left as it is
+    kept = realtime_priority_of(0);
   }).join();
   if (refused.empty()) {
     CHECK(own == 10);
     CHECK(started == 10);
+    CHECK(kept == 10);
   } else {  // not root and no CAP_SYS_NICE: refused, and said why
     CHECK(own == 0);
     CHECK(started == 0);
+    CHECK(kept == 0);
   }
   CHECK(realtime_priority_of(0) == 0);
 }

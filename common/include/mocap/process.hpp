@@ -65,6 +65,11 @@ std::string executable_dir();
 /// or a high enough RLIMIT_RTPRIO: "Operation not permitted").
 std::string use_realtime_priority(int priority);
 
+/// use_realtime_priority() for a process about to start its threads and children, unless it
+/// already runs real-time (systemd's CPUSchedulingPolicy=, chrt), which it keeps; nothing for a
+/// priority of 0. Returns an empty string, or why the system refused.
+std::string use_realtime_priority_unless_set(int priority);
+
 /// Whether process `pid` (0: the calling thread) runs under a real-time policy (SCHED_FIFO or
 /// SCHED_RR), and at which priority; 0 when it does not, or cannot be asked.
 int realtime_priority_of(pid_t pid);
