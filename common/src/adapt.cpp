@@ -199,6 +199,7 @@ void Adaptation::reset() {
   due_.clear();
   reserve_runtime_exemplars();
   changed_ = true;
+  learnt_any_ = false;
 }
 
 const Model& Adaptation::model_for(std::uint64_t frame) {
@@ -217,7 +218,18 @@ const ShapeSnapshot* Adaptation::learn(std::uint64_t frame, const Labeling& labe
   if (!options_.enabled) return nullptr;
   adapt_shapes(calibrated_, learner_, labeling, sets, options_, learner_spare_);
   const auto every = static_cast<std::uint64_t>(std::max(1, options_.every_frames));
-  if ((frame + 1) % every != 0) return nullptr;
+  // Checkpoints are the frames m with (m + 1) % every == 0. The first frame learnt from fixes
+  // the first one at or after it. A frame that passes a checkpoint not yet made makes it: the
+  // selector never learns from a frame it skipped or lost, and without the snapshot every
+  // searcher would wait for it, up to the deadline, `lag_frames` later (on consecutive frames
+  // this is the checkpoint frame itself). It takes effect `lag_frames` after the frame that
+  // made it, so that it has the same time to reach the searchers.
+  if (!learnt_any_) {
+    learnt_any_ = true;
+    next_checkpoint_ = frame + (every - 1 - frame % every);
+  }
+  if (frame < next_checkpoint_) return nullptr;
+  next_checkpoint_ = frame - (frame + 1) % every + every;
   made_.effective_frame = frame + static_cast<std::uint64_t>(std::max(1, options_.lag_frames));
   // Written over the last snapshot's storage: after the first snapshots nothing is allocated.
   std::size_t used = 0;

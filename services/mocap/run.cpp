@@ -43,7 +43,7 @@ and ends with a summary; Ctrl-C stops everything.
                       it says so and runs at normal priority (default 0: normal scheduling)
   --logs DIR          write each service's log to DIR/<service>.log (default: a temporary
                       directory, removed at the end unless a service failed)
-  --latency-out FILE  also write every frame's latency to FILE (JSON, for the plots)
+  --latency-out FILE  also write every frame's latency and hops to FILE (JSON, for the plots)
   --fault-every S     every S seconds, kill (SIGKILL) or freeze (SIGSTOP) a random searcher
   --fault-mode M      kill (then restart it) or stop (then SIGCONT); default kill
   --fault-ms MS       how long the searcher stays down or frozen (default 1000)
@@ -474,8 +474,12 @@ nlohmann::json run_pipeline(const Args& args) {
   s["processes"] = processes;
   if (auto file = args.get("latency-out")) {
     std::ofstream f(*file);
-    f << nlohmann::json(
-             {{"label", args.get_or("latency-label", "pipeline")}, {"latency_us", latency}})
+    f << nlohmann::json({{"label", args.get_or("latency-label", "pipeline")},
+                         {"latency_us", latency},
+                         {"hop_us",
+                          {{"capture_to_ingest_send", hop_ingest},
+                           {"ingest_send_to_publish", hop_label},
+                           {"publish_to_subscriber", hop_deliver}}}})
              .dump()
       << "\n";
     if (!f) throw FileError(*file, "write failed");

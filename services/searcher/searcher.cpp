@@ -38,7 +38,8 @@ for several parts on a host with few cores; the selector does not care which pro
 struct Counters {
   std::uint64_t received = 0, sent = 0, invalid = 0, dropped = 0, gaps = 0, update_gaps = 0;
   std::uint64_t shape_updates = 0, late_updates = 0, update_timeouts = 0, skipped_stale = 0;
-  double compute_us_total = 0;
+  std::uint64_t update_waits = 0;  ///< clouds that waited for their shape update
+  double compute_us_total = 0, update_wait_us_total = 0, update_wait_us_max = 0;
 };
 
 std::vector<int> parts_to_serve(const Args& args, const Model& model) {
@@ -170,7 +171,9 @@ int main(int argc, const char* const* argv) {
       const auto lag = static_cast<std::uint64_t>(adaptation.options().lag_frames);
       if (need < joined_at + lag) return;
       zmq::pollitem_t item{updates.handle(), 0, ZMQ_POLLIN, 0};
-      const auto give_up = std::chrono::steady_clock::now() + stale_wait;
+      const auto started = std::chrono::steady_clock::now();
+      const auto give_up = started + stale_wait;
+      bool blocked = false;
       while (received_through < need && !net::StopSignal::requested()) {
         while (poller.recv(1, msg)) on_update(msg);
         if (received_through >= need) break;
@@ -181,8 +184,16 @@ int main(int argc, const char* const* argv) {
           received_through = need;  // one wait per snapshot, not one per frame
           break;
         }
+        blocked = true;
         zmq_poll(&item, 1, static_cast<long>(left.count()));
       }
+      if (!blocked) return;
+      ++counters.update_waits;
+      const double waited_us =
+          std::chrono::duration<double, std::micro>(std::chrono::steady_clock::now() - started)
+              .count();
+      counters.update_wait_us_total += waited_us;
+      counters.update_wait_us_max = std::max(counters.update_wait_us_max, waited_us);
     };
     net::Histogram compute;  ///< table and search of this process's parts, per cloud
     const auto totals = [&] {
@@ -199,6 +210,9 @@ int main(int argc, const char* const* argv) {
           {"late_updates", counters.late_updates},
           {"skipped_stale", counters.skipped_stale},
           {"update_timeouts", counters.update_timeouts},
+          {"update_waits", counters.update_waits},
+          {"update_wait_us_total", counters.update_wait_us_total},
+          {"update_wait_us_max", counters.update_wait_us_max},
           {"compute_us_mean",
            counters.received ? counters.compute_us_total / double(counters.received) : 0}};
       security.add_counters(t);

@@ -179,3 +179,37 @@ TEST_CASE("snapshots take effect at their frame, the same in every copy of the s
   CHECK(snapshots > 0);
   CHECK(learner.applied() == follower.applied());
 }
+
+TEST_CASE("a checkpoint frame that is never learnt from is made by the next frame learnt") {
+  // The selector learns only from frames it publishes; one it skipped as stale must not leave
+  // the searchers waiting for a snapshot that never comes.
+  const Model model = toy::model();
+  AdaptOptions o;
+  o.every_frames = 4;
+  o.lag_frames = 3;
+  Adaptation selector(model, o);
+  const Labeling nothing;
+  const std::vector<const CandidateSet*> no_sets(model.parts.size(), nullptr);
+  std::vector<std::pair<std::uint64_t, std::uint64_t>> made;  // frame learnt, effective frame
+  for (std::uint64_t f : {0, 1, 2, 4, 5, 6, 7, 8, 13, 14, 15, 16, 30, 31}) {
+    if (const ShapeSnapshot* s = selector.learn(f, nothing, no_sets)) {
+      made.emplace_back(f, s->effective_frame);
+    }
+  }
+  // Checkpoints 3, 7, 11, 15, 19..27, 31: 3 is made at 4, 7 and 15 on time, 11 at 13, the run of
+  // 19, 23, 27 once at 30, and 31 on time. Each takes effect lag_frames after its frame.
+  const std::vector<std::pair<std::uint64_t, std::uint64_t>> expected = {
+      {4, 7}, {7, 10}, {13, 16}, {15, 18}, {30, 33}, {31, 34}};
+  CHECK(made == expected);
+  // Whatever a searcher needs by then is covered: a snapshot effective at or after it came.
+  Adaptation searcher(model, o);
+  for (const auto& [learnt, effective] : made) {
+    CHECK(searcher.needed_for(learnt + o.lag_frames) <= effective);
+  }
+  // A new stream starts afresh: its first frame fixes the first checkpoint again.
+  selector.reset();
+  CHECK(selector.learn(40, nothing, no_sets) == nullptr);
+  const ShapeSnapshot* s = selector.learn(43, nothing, no_sets);
+  REQUIRE(s != nullptr);
+  CHECK(s->effective_frame == 46);
+}

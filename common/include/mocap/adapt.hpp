@@ -56,7 +56,9 @@ class Adaptation {
   bool changed() const { return changed_; }
   /// Learns from labeled frame `frame`; returns the snapshot made at this frame, if one is due
   /// (every `every_frames`, even with no part in it, so that a receiver knows the checkpoint
-  /// passed). It is also scheduled here. The pointer stays valid until the next call.
+  /// passed; also at the first frame after a checkpoint that was skipped). It takes effect
+  /// `lag_frames` after `frame` and is also scheduled here. The pointer stays valid until the
+  /// next call.
   const ShapeSnapshot* learn(std::uint64_t frame, const Labeling& labeling,
                              const std::vector<const CandidateSet*>& sets);
   /// A snapshot made elsewhere (a searcher receives the selector's). One whose effective frame
@@ -90,6 +92,8 @@ class Adaptation {
   /// Per part, storage for the run-time exemplar learner_ and active_ get first.
   std::vector<std::vector<float>> learner_spare_, active_spare_;
   ShapeSnapshot made_;
+  bool learnt_any_ = false;            ///< learn() has seen a frame since the start or reset()
+  std::uint64_t next_checkpoint_ = 0;  ///< the next frame that makes a snapshot
   bool changed_ = false;
   std::uint64_t applied_ = 0;
 };
