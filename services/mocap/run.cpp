@@ -246,8 +246,8 @@ nlohmann::json run_pipeline(const Args& args) {
   double self_end = self_start;
 
   Scorer scorer(model);
-  std::vector<double> latency, hop_ingest, hop_label, hop_deliver, stage_search, stage_select,
-      stage_communication;
+  std::vector<double> latency, hop_ingest, hop_label, hop_deliver, hop_wait, stage_search,
+      stage_select, stage_communication;
   // Room for every frame's records from the start when the run's length is known, as the
   // floor's subscriber has: a buffer that doubles while frames flow stalls this process, the
   // subscriber, for milliseconds once it is large (at 4000 Hz, 11 ms at frame 65,536: eight
@@ -259,8 +259,8 @@ nlohmann::json run_pipeline(const Args& args) {
           ? args.number("rate", 240, 0, 1e6) * args.number("duration", 0, 0, 1e7) * 1.01 + 16
           : 0;
   const auto records = static_cast<std::size_t>(std::min(expected_frames, double(1 << 24)));
-  for (auto* v : {&latency, &hop_ingest, &hop_label, &hop_deliver, &stage_search, &stage_select,
-                  &stage_communication}) {
+  for (auto* v : {&latency, &hop_ingest, &hop_label, &hop_deliver, &hop_wait, &stage_search,
+                  &stage_select, &stage_communication}) {
     v->reserve(records);
   }
   scorer.reserve(records);
@@ -340,6 +340,7 @@ nlohmann::json run_pipeline(const Args& args) {
       hop_ingest.push_back(double(h.cloud_send_ns - h.capture_ns) / 1000.0);
       hop_label.push_back(double(h.publish_ns - h.cloud_send_ns) / 1000.0);
       hop_deliver.push_back(double(f->received_ns - h.publish_ns) / 1000.0);
+      hop_wait.push_back(h.wait_us);
       stage_search.push_back(h.search_us);
       stage_select.push_back(h.select_us);
       stage_communication.push_back(f->latency_us() - h.search_us - h.select_us);
@@ -479,7 +480,8 @@ nlohmann::json run_pipeline(const Args& args) {
                          {"hop_us",
                           {{"capture_to_ingest_send", hop_ingest},
                            {"ingest_send_to_publish", hop_label},
-                           {"publish_to_subscriber", hop_deliver}}}})
+                           {"publish_to_subscriber", hop_deliver},
+                           {"selector_wait_for_sets", hop_wait}}}})
              .dump()
       << "\n";
     if (!f) throw FileError(*file, "write failed");
