@@ -199,7 +199,7 @@ void Adaptation::reset() {
   due_.clear();
   reserve_runtime_exemplars();
   changed_ = true;
-  learnt_any_ = false;
+  next_checkpoint_.reset();
 }
 
 const Model& Adaptation::model_for(std::uint64_t frame) {
@@ -224,11 +224,8 @@ const ShapeSnapshot* Adaptation::learn(std::uint64_t frame, const Labeling& labe
   // searcher would wait for it, up to the deadline, `lag_frames` later (on consecutive frames
   // this is the checkpoint frame itself). It takes effect `lag_frames` after the frame that
   // made it, so that it has the same time to reach the searchers.
-  if (!learnt_any_) {
-    learnt_any_ = true;
-    next_checkpoint_ = frame + (every - 1 - frame % every);
-  }
-  if (frame < next_checkpoint_) return nullptr;
+  if (!next_checkpoint_) next_checkpoint_ = frame + (every - 1 - frame % every);
+  if (frame < *next_checkpoint_) return nullptr;
   next_checkpoint_ = frame - (frame + 1) % every + every;
   made_.effective_frame = frame + static_cast<std::uint64_t>(std::max(1, options_.lag_frames));
   // Written over the last snapshot's storage: after the first snapshots nothing is allocated.

@@ -1,6 +1,7 @@
 #pragma once
 
 #include <cstdint>
+#include <optional>
 #include <vector>
 
 #include "mocap/labeling.hpp"
@@ -92,8 +93,9 @@ class Adaptation {
   /// Per part, storage for the run-time exemplar learner_ and active_ get first.
   std::vector<std::vector<float>> learner_spare_, active_spare_;
   ShapeSnapshot made_;
-  bool learnt_any_ = false;            ///< learn() has seen a frame since the start or reset()
-  std::uint64_t next_checkpoint_ = 0;  ///< the next frame that makes a snapshot
+  /// The next frame that makes a snapshot; none until learn() has seen a frame since the start
+  /// or reset().
+  std::optional<std::uint64_t> next_checkpoint_;
   bool changed_ = false;
   std::uint64_t applied_ = 0;
 };
