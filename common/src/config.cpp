@@ -93,9 +93,13 @@ const std::vector<Key>& keys() {
       milliseconds("deadline_ms", "selector: publish a frame this long after its cloud arrived",
                    &Config::deadline_ms),
       milliseconds("stale_ms",
-                   "searchers, selector: skip a cloud this much later than the quickest lately "
-                   "(overload)",
+                   "searchers, selector: once overloaded, skip a cloud this much later than the "
+                   "quickest lately",
                    &Config::stale_ms),
+      milliseconds("stall_ms",
+                   "searchers, selector: while keeping up, label a cloud up to this much later "
+                   "than the quickest lately (a stall of the machine); later, overloaded",
+                   &Config::stall_ms),
       whole("max_pending", "selector: frames waiting for candidate sets at most", self, cself,
             &Config::max_pending, 1, 100000),
       whole("max_points", "clouds with more points are rejected", self, cself, &Config::max_points,

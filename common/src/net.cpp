@@ -176,7 +176,8 @@ std::uint64_t SequenceTracker::seen(std::uint64_t sender, std::uint64_t sequence
   return missed;
 }
 
-bool DelayTracker::stale(std::int64_t delay_ns) {
+bool DelayTracker::stale(std::int64_t sent_ns, std::int64_t received_ns) {
+  const std::int64_t delay_ns = received_ns - sent_ns;
   // Two overlapping windows: the smallest delay of the current one and of the one before, so a
   // changed clock offset is followed within two windows.
   next_best_ = std::min(next_best_, delay_ns);
@@ -186,7 +187,11 @@ bool DelayTracker::stale(std::int64_t delay_ns) {
     seen_ = 0;
   }
   const std::int64_t floor = std::min(best_, next_best_);
-  return delay_ns - floor > limit_ns_;
+  const bool already = overloaded(received_ns);
+  if (delay_ns - floor <= (already ? limit_ns_ : stall_ns_)) return false;
+  if (!already) ++overloads_;
+  overloaded_until_ = received_ns + kOverloadHoldNs;
+  return true;
 }
 
 namespace {

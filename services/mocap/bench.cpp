@@ -28,8 +28,8 @@ pipeline: the whole pipeline at several offered rates, each next to the ZeroMQ f
 the same run (bench_floor: the same processes and socket pattern with no work), then the
 highest rate sustained with no frame lost; for one searcher process per part and for one
 searcher process serving all parts. Beside each sustained run a probe (a real-time thread per
-CPU, waking every millisecond) records the machine's own stalls; frames lost within stale_ms of
-a stall longer than stale_ms are counted as lost in the machine's stalls, and a run that lost
+CPU, waking every millisecond) records the machine's own stalls; frames lost within stall_ms of
+a stall longer than stall_ms are counted as lost in the machine's stalls, and a run that lost
 frames only so does not end the search ("kept up"). Every process it starts inherits its CPU
 affinity: `taskset -c 0 mocap bench pipeline --searchers 1` measures the one-searcher chain
 (and its floor) on one CPU.
@@ -43,8 +43,9 @@ affinity: `taskset -c 0 mocap bench pipeline --searchers 1` measures the one-sea
   --searchers LIST    pipeline shapes, as searcher processes (default: one per part, then 1)
   --realtime-priority N  every process, the floor's and the pipeline's alike, under SCHED_FIFO
                       at priority N (1-98; needs root or CAP_SYS_NICE; default 0: normal)
-  --stale-ms MS       the pipeline's staleness limit (mocap run's; default 5): how late a
+  --stall-ms MS       the pipeline's stall allowance (mocap run's; default 20): how late a
                       cloud may be before the searchers and the selector skip it
+  --stale-ms MS       the pipeline's staleness limit once overloaded (mocap run's; default 5)
   --json              one JSON object on stdout
 )";
 
@@ -60,25 +61,27 @@ double mean(const std::vector<double>& v) {
 nlohmann::json pipeline(const std::vector<std::string>& words) {
   std::vector<const char*> argv = {"mocap", "run"};
   for (const auto& w : words) argv.push_back(w.c_str());
-  const Args args(static_cast<int>(argv.size()), argv.data(), 2,
-                  {"model", "replay", "rate", "duration", "searchers", "deadline-ms", "stale-ms",
-                   "realtime-priority", "frames", "logs", "latency-out", "latency-label"},
-                  {"loop", "json", "quiet"});
+  const Args args(
+      static_cast<int>(argv.size()), argv.data(), 2,
+      {"model", "replay", "rate", "duration", "searchers", "deadline-ms", "stale-ms", "stall-ms",
+       "realtime-priority", "frames", "logs", "latency-out", "latency-label"},
+      {"loop", "json", "quiet"});
   return run_pipeline(args);
 }
 
 /// How many of a run's lost frames were lost in the machine's stalls: those of each gap in the
-/// frame numbers received (mocap run's "gaps") whose capture times come within stale_ms of a
-/// stall longer than stale_ms, which holds back every cloud a stalled process was to handle.
+/// frame numbers received (mocap run's "gaps") whose capture times come within `limit_ms` of a
+/// stall longer than that, which holds back every cloud a stalled process was to handle. The
+/// limit is the stall allowance: a service that keeps up skips no cloud less late than that.
 std::uint64_t lost_in_stalls(const nlohmann::json& gaps, const WakeProbe::Result& machine,
-                             double stale_ms) {
-  const auto margin = static_cast<std::int64_t>(stale_ms * 1e6);
+                             double limit_ms) {
+  const auto margin = static_cast<std::int64_t>(limit_ms * 1e6);
   std::uint64_t lost = 0;
   for (const auto& gap : gaps) {
     const auto after = gap["after_capture_ns"].get<std::int64_t>();
     const auto before = gap["before_capture_ns"].get<std::int64_t>();
     for (const WakeProbe::Stall& stall : machine.stalls) {
-      if (stall.late_ms() > stale_ms && after < stall.to_ns + margin &&
+      if (stall.late_ms() > limit_ms && after < stall.to_ns + margin &&
           before > stall.from_ns - margin) {
         lost += gap["frames"].get<std::uint64_t>();
         break;
@@ -242,9 +245,11 @@ int pipeline_bench(const Args& args, std::ostream& out) {
     run_args.push_back("--realtime-priority");
     run_args.push_back(std::to_string(realtime));
   }
-  if (auto stale = args.get("stale-ms")) {
-    run_args.push_back("--stale-ms");
-    run_args.push_back(*stale);
+  for (const char* key : {"stale-ms", "stall-ms"}) {
+    if (auto value = args.get(key)) {
+      run_args.push_back(std::string("--") + key);
+      run_args.push_back(*value);
+    }
   }
   const double parts = static_cast<double>(in.model.parts.size());
   std::vector<std::size_t> shapes_tried;
@@ -312,7 +317,7 @@ int pipeline_bench(const Args& args, std::ostream& out) {
     }
     // Highest rate sustained with no frame lost. A probe beside each run tells the machine's
     // stalls from the pipeline's overload: a run whose every lost frame was lost in a stall of
-    // the machine longer than stale_ms does not end the search; a run that lost frames
+    // the machine longer than the stall allowance does not end the search; a run that lost frames
     // otherwise does.
     double best = 0, kept_up = 0;
     nlohmann::json tried = nlohmann::json::array();
@@ -328,13 +333,13 @@ int pipeline_bench(const Args& args, std::ostream& out) {
       const WakeProbe::Result machine = probe.stop();
       const auto lost = p["frames_lost"].get<std::uint64_t>();
       const auto skipped = p["frames_skipped_stale"].get<std::uint64_t>();
-      const double stale_ms = p["stale_ms"].get<double>();
-      const std::size_t stalls = machine.longer_than_ms(stale_ms);
+      const double limit_ms = std::max(p["stale_ms"].get<double>(), p["stall_ms"].get<double>());
+      const std::size_t stalls = machine.longer_than_ms(limit_ms);
       // The probe outranks the pipeline only when the pipeline is not real-time itself: then
       // the kernel's real-time throttling (sched_rt_runtime_us) stops both when the pipeline
       // saturates the CPUs, and that stall is the pipeline's own.
       const std::uint64_t in_stalls =
-          machine.realtime && realtime == 0 ? lost_in_stalls(p["gaps"], machine, stale_ms) : 0;
+          machine.realtime && realtime == 0 ? lost_in_stalls(p["gaps"], machine, limit_ms) : 0;
       const bool ok =
           lost == 0 && p["frames_offered"].get<double>() >= 0.95 * rate * sustain_duration;
       const bool lost_only_in_stalls = !ok && lost > 0 && in_stalls == lost;
@@ -357,7 +362,7 @@ int pipeline_bench(const Args& args, std::ostream& out) {
                         {{"wakeups", machine.wakeups},
                          {"realtime", machine.realtime},
                          {"max_late_us", machine.max_late_us},
-                         {"longer_than_stale_ms", stalls},
+                         {"longer_than_stall_ms", stalls},
                          {"throttled", throttled},
                          {"over_1ms", stall_list}}},
                        {"gaps", p["gaps"]},
@@ -368,13 +373,13 @@ int pipeline_bench(const Args& args, std::ostream& out) {
         std::snprintf(
             buf, sizeof buf,
             "%2zu searcher(s) %5.0f Hz for %.0f s: offered %llu lost %llu (%llu skipped as "
-            "stale, %llu in the machine's stalls) p50 %.0f us p99 %.0f us max %.0f us | "
+            "late, %llu in the machine's stalls) p50 %.0f us p99 %.0f us max %.0f us | "
             "machine: %zu stall(s) over %.0f ms, longest %.1f ms%s -> %s\n",
             searchers, rate, sustain_duration,
             static_cast<unsigned long long>(p["frames_offered"].get<std::uint64_t>()),
             static_cast<unsigned long long>(lost), static_cast<unsigned long long>(skipped),
             static_cast<unsigned long long>(in_stalls), p["latency_us_p50"].get<double>(),
-            p["latency_us_p99"].get<double>(), p["latency_us_max"].get<double>(), stalls, stale_ms,
+            p["latency_us_p99"].get<double>(), p["latency_us_max"].get<double>(), stalls, limit_ms,
             machine.max_late_us * 1e-3,
             !machine.realtime ? " (probe not at real-time priority: not told apart)"
             : throttled       ? " (a stall in most seconds: the kernel's real-time throttling)"

@@ -37,7 +37,11 @@ and ends with a summary; Ctrl-C stops everything.
   --duration S        stop after S seconds
   --searchers N       searcher processes; the parts are split over them (default: one per part)
   --deadline-ms MS    the selector's deadline after each cloud (default 5)
-  --stale-ms MS       searchers and selector skip clouds this much late (default 5)
+  --stall-ms MS       searchers and selector label clouds up to this late while they keep up
+                      (a stall of the machine; default 20); a later cloud is skipped and
+                      starts an overload
+  --stale-ms MS       overloaded (a cloud skipped in the last second), they skip clouds this
+                      late (default 5)
   --realtime-priority N  run every process of the pipeline, this one (the subscriber) included,
                       under SCHED_FIFO at priority N (1-98; needs root or CAP_SYS_NICE); refused,
                       it says so and runs at normal priority (default 0: normal scheduling)
@@ -119,6 +123,7 @@ nlohmann::json run_pipeline(const Args& args) {
                                             static_cast<long>(model.parts.size())));
   const double deadline_ms = args.number("deadline-ms", config.deadline_ms, 0, 60000);
   const double stale_ms = args.number("stale-ms", config.stale_ms, 0, 60000);
+  const double stall_ms = args.number("stall-ms", config.stall_ms, 0, 60000);
   const bool quiet = args.flag("quiet");
   const std::string bin = executable_dir();
   // Set here, before any child or thread starts: every service and this process's ZeroMQ
@@ -158,9 +163,9 @@ nlohmann::json run_pipeline(const Args& args) {
     return std::make_unique<ChildProcess>(argv_for(program, std::move(extra)), log_of(log_name));
   };
 
-  auto selector =
-      start("mocap-selector", "mocap-selector",
-            {"--deadline-ms", std::to_string(deadline_ms), "--stale-ms", std::to_string(stale_ms)});
+  auto selector = start("mocap-selector", "mocap-selector",
+                        {"--deadline-ms", std::to_string(deadline_ms), "--stale-ms",
+                         std::to_string(stale_ms), "--stall-ms", std::to_string(stall_ms)});
   wait_ready(*selector, "mocap-selector", log_of("mocap-selector"));
 
   // This process is the subscriber; the selector sends the model description when it sees the
@@ -178,7 +183,7 @@ nlohmann::json run_pipeline(const Args& args) {
   auto start_searcher = [&](std::size_t s) {
     return start("mocap-searcher", "mocap-searcher-" + std::to_string(s + 1),
                  {"--part", searcher_parts[s], "--deadline-ms", std::to_string(deadline_ms),
-                  "--stale-ms", std::to_string(stale_ms)});
+                  "--stale-ms", std::to_string(stale_ms), "--stall-ms", std::to_string(stall_ms)});
   };
   for (std::size_t s = 0; s < searchers; ++s) {
     std::string parts;
@@ -421,6 +426,8 @@ nlohmann::json run_pipeline(const Args& args) {
       {"frames_lost", offered > received ? offered - received : 0},
       {"frames_skipped_stale", selector_summary.value("skipped_stale", std::uint64_t{0})},
       {"stale_ms", stale_ms},
+      {"stall_ms", stall_ms},
+      {"selector_overloads", selector_summary.value("overloads", std::uint64_t{0})},
       {"frames_complete", selector_summary.value("complete", std::uint64_t{0})},
       {"frames_partial", selector_summary.value("partial", std::uint64_t{0})},
       {"frames_scored", labeled_frames_with_truth},
@@ -498,8 +505,10 @@ int run_command(const Args& args, std::ostream& out) {
     char why[128] = "";
     const auto stale = s["frames_skipped_stale"].get<std::uint64_t>();
     if (stale > 0) {
-      std::snprintf(why, sizeof why, ", %llu of them skipped by the selector as older than %g ms",
-                    static_cast<unsigned long long>(stale), s["stale_ms"].get<double>());
+      std::snprintf(why, sizeof why,
+                    ", %llu of them skipped by the selector as late (over %g ms, then %g ms)",
+                    static_cast<unsigned long long>(stale), s["stall_ms"].get<double>(),
+                    s["stale_ms"].get<double>());
     }
     char line[640];
     std::snprintf(line, sizeof line,

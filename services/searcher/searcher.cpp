@@ -136,7 +136,8 @@ int main(int argc, const char* const* argv) {
     net::BurstLog invalid(kName, "invalid_cloud"), dropped(kName, "send_dropped");
     net::Poller poller({&sub, &updates});
     std::vector<zmq::message_t> backlog(256);  ///< clouds taken off the socket in one go
-    net::DelayTracker delay(static_cast<std::int64_t>(config.stale_ms * 1e6));
+    net::DelayTracker delay(static_cast<std::int64_t>(config.stale_ms * 1e6),
+                            static_cast<std::int64_t>(config.stall_ms * 1e6));
     const auto stale_wait = std::chrono::microseconds(static_cast<long>(config.deadline_ms * 1000));
     net::BurstLog skipped(kName, "skipped_stale");
     zmq::message_t msg;
@@ -209,6 +210,7 @@ int main(int argc, const char* const* argv) {
           {"shape_updates", counters.shape_updates},
           {"late_updates", counters.late_updates},
           {"skipped_stale", counters.skipped_stale},
+          {"overloads", delay.overloads()},
           {"update_timeouts", counters.update_timeouts},
           {"update_waits", counters.update_waits},
           {"update_wait_us_total", counters.update_wait_us_total},
@@ -228,10 +230,10 @@ int main(int argc, const char* const* argv) {
         while (poller.recv(1, msg)) on_update(msg);
       }
       if (!poller.readable(0)) continue;
-      // Take everything queued, then search only the clouds not older than stale_ms (overload
-      // policy: skip stale frames, never work through a queue of them). A
-      // cloud's age is its delay beyond the smallest delay seen lately, so the clocks of the
-      // ingest's host and this one need not agree.
+      // Take everything queued, then search only the clouds that are not stale (overload
+      // policy: after a stall, catch up; overloaded, skip stale frames, never work through a
+      // queue of them; see DelayTracker). A cloud's age is its delay beyond the smallest delay
+      // seen lately, so the clocks of the ingest's host and this one need not agree.
       std::size_t queued = 0;
       while (queued < backlog.size() && poller.recv(0, backlog[queued])) ++queued;
       const std::int64_t arrived_ns = net::now_ns();
@@ -247,9 +249,9 @@ int main(int argc, const char* const* argv) {
           detail = "expected a MarkerCloud";
         }
         if (why == wire::Rejection::none &&
-            delay.stale(arrived_ns - r.envelope->body_as_MarkerCloud()->capture_ns())) {
+            delay.stale(r.envelope->body_as_MarkerCloud()->capture_ns(), arrived_ns)) {
           ++counters.skipped_stale;
-          skipped.hit("overloaded: skipped a cloud later than stale_ms");
+          skipped.hit("overloaded: skipped a late cloud (stall_ms, then stale_ms)");
           continue;
         }
         if (why == wire::Rejection::none) {

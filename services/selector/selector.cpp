@@ -79,7 +79,8 @@ class Selector {
         invalid_log_(kName, "invalid_message"),
         late_log_(kName, "late_set"),
         model_log_(kName, "wrong_model") {
-    delay_ = net::DelayTracker(static_cast<std::int64_t>(config.stale_ms * 1e6));
+    delay_ = net::DelayTracker(static_cast<std::int64_t>(config.stale_ms * 1e6),
+                               static_cast<std::int64_t>(config.stall_ms * 1e6));
     set_ptrs_.resize(model_.parts.size());
     // Every frame the selector may hold, with room for a full candidate set per part, made now:
     // memory is flat from the start, under overload too, and frames allocate nothing.
@@ -219,11 +220,12 @@ void Selector::on_cloud(const wire::Received& r) {
     ++counters_.late_clouds;
     return;
   }
-  // Overload policy: a cloud that arrives more than stale_ms late (its delay beyond the quickest
-  // seen lately) is skipped and counted, not queued.
-  if (delay_.stale(net::now_ns() - in.capture_ns())) {
+  // Overload policy: a cloud that arrives too late (its delay beyond the quickest seen lately:
+  // stall_ms while keeping up, stale_ms once overloaded; see DelayTracker) is skipped and
+  // counted, not queued.
+  if (delay_.stale(in.capture_ns(), net::now_ns())) {
     ++counters_.skipped_stale;
-    stale_log_.hit("overloaded: skipped a cloud later than stale_ms");
+    stale_log_.hit("overloaded: skipped a late cloud (stall_ms, then stale_ms)");
     skipped_[in.frame() % skipped_.size()] = in.frame() + 1;
     drop_waiting(in.frame());
     return;
@@ -424,6 +426,7 @@ nlohmann::json Selector::summary() const {
           {"send_failed", c.send_failed},
           {"shape_updates", c.shape_updates},
           {"skipped_stale", c.skipped_stale},
+          {"overloads", delay_.overloads()},
           {"skipped_sets", c.skipped_sets}};
 }
 

@@ -48,11 +48,13 @@ struct Config {
   std::string updates_bind = "tcp://127.0.0.1:7104", updates_connect = "tcp://127.0.0.1:7104";
   std::string input_bind;  ///< ingest's live input (PULL); empty: not listening
   double deadline_ms = 5;  ///< selector: publish this long after the cloud, answered or not
-  /// Searchers and selector skip a cloud whose delay exceeds the quickest one seen lately by
-  /// more than this (the overload policy). Above deadline_ms, a scheduler stall of a few
-  /// milliseconds costs a late frame rather than a lost one, but under overload the queues fill
-  /// further (with 20 ms, libzmq 4.3.4 asserted in the selector when peers left at the end).
+  /// The overload policy of searchers and selector, by a cloud's delay beyond the quickest one
+  /// seen lately. While a service keeps up it labels every cloud up to stall_ms late: a
+  /// scheduler stall costs late frames, not lost ones. A cloud later than that is skipped, and
+  /// for the next second (renewed by each skip) so is every cloud over stale_ms late: under
+  /// overload the service skips old frames instead of working through a queue of them.
   double stale_ms = 5;
+  double stall_ms = 20;
   int max_pending = 64;  ///< selector: frames waiting for candidate sets at most
   /// Clouds with more points are rejected: the distance table is points x points (2000 points:
   /// 16 MB a searcher), far above any real scene (8 subjects with ghosts: about 500).

@@ -2,6 +2,7 @@
 
 #include <poll.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdint>
 #include <initializer_list>
@@ -84,16 +85,32 @@ class SequenceTracker {
 /// Tells a stale message from a fresh one by its delay (receipt minus the sender's stamp), over
 /// the smallest delay seen in the last few thousand messages: a constant clock offset between
 /// the hosts cancels out, so the clocks need not be synchronised.
+///
+/// Two limits tell a stall of the machine from an overload. While the receiver keeps up, a
+/// message is stale only beyond `stall_ns`: a process the scheduler held back for a few
+/// milliseconds catches up on what queued meanwhile, and no frame is lost. Once one message was
+/// stale, the receiver counts as overloaded for the next second (`kOverloadHoldNs`, renewed by
+/// every stale message), and then `limit_ns` applies: it skips rather than works through a
+/// queue of old frames. A `stall_ns` at or below `limit_ns` gives one limit throughout.
 class DelayTracker {
  public:
-  explicit DelayTracker(std::int64_t limit_ns) : limit_ns_(limit_ns) {}
-  /// True when this message is more than the limit later than the quickest one lately.
-  bool stale(std::int64_t delay_ns);
+  static constexpr std::int64_t kOverloadHoldNs = 1'000'000'000;
+  explicit DelayTracker(std::int64_t limit_ns, std::int64_t stall_ns = 0)
+      : limit_ns_(limit_ns), stall_ns_(std::max(limit_ns, stall_ns)) {}
+  /// True when a message sent at `sent_ns` (the sender's clock) and received at `received_ns`
+  /// (this host's) is later than the quickest one lately by more than the limit in force.
+  bool stale(std::int64_t sent_ns, std::int64_t received_ns);
+  /// True while the last stale message is less than kOverloadHoldNs before `now_ns`.
+  bool overloaded(std::int64_t now_ns) const { return now_ns < overloaded_until_; }
+  /// How many times a stale message began an overload (not counting those that renewed one).
+  std::uint64_t overloads() const { return overloads_; }
 
  private:
   static constexpr int kWindow = 4096;
-  std::int64_t limit_ns_;
+  std::int64_t limit_ns_, stall_ns_;
   std::int64_t best_ = INT64_MAX, next_best_ = INT64_MAX;
+  std::int64_t overloaded_until_ = INT64_MIN;
+  std::uint64_t overloads_ = 0;
   int seen_ = 0;
 };
 
