@@ -44,7 +44,7 @@ affinity: `taskset -c 0 mocap bench pipeline --searchers 1` measures the one-sea
   --realtime-priority N  every process, the floor's and the pipeline's alike, under SCHED_FIFO
                       at priority N (1-98; needs root or CAP_SYS_NICE; default 0: normal)
   --stall-ms MS       the pipeline's stall allowance (mocap run's; default 20): how late a
-                      cloud may be before the searchers and the selector skip it
+                      cloud may be before the searchers and the selector, keeping up, skip it
   --stale-ms MS       the pipeline's staleness limit once overloaded (mocap run's; default 5)
   --json              one JSON object on stdout
 )";
@@ -344,8 +344,10 @@ int pipeline_bench(const Args& args, std::ostream& out) {
           lost == 0 && p["frames_offered"].get<double>() >= 0.95 * rate * sustain_duration;
       const bool lost_only_in_stalls = !ok && lost > 0 && in_stalls == lost;
       // The kernel's real-time throttling shows as a stall in most seconds of the run (it stops
-      // real-time tasks for what is left of a second once they used 95 % of it).
-      const bool throttled = realtime > 0 && double(stalls) >= 0.5 * sustain_duration;
+      // real-time tasks for what is left of a second once they used 95 % of it), of 10-50 ms.
+      const bool throttled =
+          realtime > 0 &&
+          double(machine.longer_than_ms(p["stale_ms"].get<double>())) >= 0.5 * sustain_duration;
       nlohmann::json stall_list = nlohmann::json::array();
       for (const WakeProbe::Stall& st : machine.stalls) {
         stall_list.push_back({{"from_ns", st.from_ns}, {"ms", st.late_ms()}});
