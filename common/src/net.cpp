@@ -176,6 +176,11 @@ std::uint64_t SequenceTracker::seen(std::uint64_t sender, std::uint64_t sequence
   return missed;
 }
 
+DelayTracker DelayTracker::from_config(const Config& config) {
+  return DelayTracker(static_cast<std::int64_t>(config.stale_ms * 1e6),
+                      static_cast<std::int64_t>(config.stall_ms * 1e6));
+}
+
 bool DelayTracker::stale(std::int64_t sent_ns, std::int64_t received_ns) {
   const std::int64_t delay_ns = received_ns - sent_ns;
   // Two overlapping windows: the smallest delay of the current one and of the one before, so a

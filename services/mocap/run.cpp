@@ -163,9 +163,11 @@ nlohmann::json run_pipeline(const Args& args) {
     return std::make_unique<ChildProcess>(argv_for(program, std::move(extra)), log_of(log_name));
   };
 
-  auto selector = start("mocap-selector", "mocap-selector",
-                        {"--deadline-ms", std::to_string(deadline_ms), "--stale-ms",
-                         std::to_string(stale_ms), "--stall-ms", std::to_string(stall_ms)});
+  // The deadline and the overload policy, alike for the selector and every searcher.
+  const std::vector<std::string> timing = {"--deadline-ms", std::to_string(deadline_ms),
+                                           "--stale-ms",    std::to_string(stale_ms),
+                                           "--stall-ms",    std::to_string(stall_ms)};
+  auto selector = start("mocap-selector", "mocap-selector", timing);
   wait_ready(*selector, "mocap-selector", log_of("mocap-selector"));
 
   // This process is the subscriber; the selector sends the model description when it sees the
@@ -181,9 +183,9 @@ nlohmann::json run_pipeline(const Args& args) {
   std::vector<std::unique_ptr<ChildProcess>> searcher_procs;
   std::vector<std::string> searcher_parts;
   auto start_searcher = [&](std::size_t s) {
-    return start("mocap-searcher", "mocap-searcher-" + std::to_string(s + 1),
-                 {"--part", searcher_parts[s], "--deadline-ms", std::to_string(deadline_ms),
-                  "--stale-ms", std::to_string(stale_ms), "--stall-ms", std::to_string(stall_ms)});
+    std::vector<std::string> extra = {"--part", searcher_parts[s]};
+    extra.insert(extra.end(), timing.begin(), timing.end());
+    return start("mocap-searcher", "mocap-searcher-" + std::to_string(s + 1), std::move(extra));
   };
   for (std::size_t s = 0; s < searchers; ++s) {
     std::string parts;

@@ -136,8 +136,7 @@ int main(int argc, const char* const* argv) {
     net::BurstLog invalid(kName, "invalid_cloud"), dropped(kName, "send_dropped");
     net::Poller poller({&sub, &updates});
     std::vector<zmq::message_t> backlog(256);  ///< clouds taken off the socket in one go
-    net::DelayTracker delay(static_cast<std::int64_t>(config.stale_ms * 1e6),
-                            static_cast<std::int64_t>(config.stall_ms * 1e6));
+    net::DelayTracker delay = net::DelayTracker::from_config(config);
     const auto stale_wait = std::chrono::microseconds(static_cast<long>(config.deadline_ms * 1000));
     net::BurstLog skipped(kName, "skipped_stale");
     zmq::message_t msg;

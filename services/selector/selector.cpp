@@ -79,8 +79,7 @@ class Selector {
         invalid_log_(kName, "invalid_message"),
         late_log_(kName, "late_set"),
         model_log_(kName, "wrong_model") {
-    delay_ = net::DelayTracker(static_cast<std::int64_t>(config.stale_ms * 1e6),
-                               static_cast<std::int64_t>(config.stall_ms * 1e6));
+    delay_ = net::DelayTracker::from_config(config);
     set_ptrs_.resize(model_.parts.size());
     // Every frame the selector may hold, with room for a full candidate set per part, made now:
     // memory is flat from the start, under overload too, and frames allocate nothing.

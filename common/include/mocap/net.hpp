@@ -97,6 +97,8 @@ class DelayTracker {
   static constexpr std::int64_t kOverloadHoldNs = 1'000'000'000;
   explicit DelayTracker(std::int64_t limit_ns, std::int64_t stall_ns = 0)
       : limit_ns_(limit_ns), stall_ns_(std::max(limit_ns, stall_ns)) {}
+  /// The policy a service's config asks for: `stale_ms` overloaded, `stall_ms` keeping up.
+  static DelayTracker from_config(const Config& config);
   /// True when a message sent at `sent_ns` (the sender's clock) and received at `received_ns`
   /// (this host's) is later than the quickest one lately by more than the limit in force.
   bool stale(std::int64_t sent_ns, std::int64_t received_ns);
