@@ -11,19 +11,34 @@ build=${1:?usage: scripts/fuzz.sh BUILD_DIR [SECONDS]}
 seconds=${2:-60}
 targets=(trc c3d parts model wire)
 cmake --build "$build" --target fuzz_all --parallel 2
-status=0
-for target in "${targets[@]}"; do
-  work="$build/fuzz-work/$target"
-  artifacts="$build/fuzz-artifacts/$target"
+# The targets run side by side, as many at a time as there are cores (MOCAP_FUZZ_JOBS): each
+# fuzzer is one thread, so each still gets its full time of one core.
+jobs=${MOCAP_FUZZ_JOBS:-$(nproc)}
+[ "$jobs" -ge 1 ] || jobs=1
+
+fuzz_one() {
+  local target=$1 work="$build/fuzz-work/$1" artifacts="$build/fuzz-artifacts/$1"
+  local log="$build/fuzz-$1.log"
   rm -rf "$work"
   mkdir -p "$work" "$artifacts"
   cp tests/fuzz/corpus/"$target"/* "$work"/
-  log="$build/fuzz-$target.log"
-  echo "== fuzz $target (${seconds} s)"
   # -rss_limit_mb: a reader asking for gigabytes for a small file is a bug too.
-  if ! "$build/bin/fuzz_$target" -max_total_time="$seconds" -max_len=65536 \
+  "$build/bin/fuzz_$target" -max_total_time="$seconds" -max_len=65536 \
     -rss_limit_mb=2048 -timeout=10 -print_final_stats=1 -artifact_prefix="$artifacts/" \
-    "$work" tests/fuzz/regressions/"$target" >"$log" 2>&1; then
+    "$work" tests/fuzz/regressions/"$target" >"$log" 2>&1
+}
+
+echo "== fuzz ${targets[*]} (${seconds} s each, $jobs at a time)"
+declare -A pids
+for target in "${targets[@]}"; do
+  while [ "$(jobs -rp | wc -l)" -ge "$jobs" ]; do wait -n || true; done
+  fuzz_one "$target" &
+  pids[$target]=$!
+done
+status=0
+for target in "${targets[@]}"; do
+  log="$build/fuzz-$target.log"
+  if ! wait "${pids[$target]}"; then
     echo "fuzz $target FAILED, see $log:"
     grep -E "ERROR|SUMMARY|Test unit written" "$log" | head -20 || true
     status=1

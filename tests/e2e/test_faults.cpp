@@ -40,10 +40,9 @@ struct Pipeline {
     model = load_model(model_path);
     start_selector();
     sub = std::make_unique<client::Subscriber>(ep.frames, socket_options());
-    for (std::size_t p = 0; p < model.parts.size(); ++p) {
-      searchers.push_back(nullptr);
-      start_searcher(p);
-    }
+    // All at once: each waits up to 2 s for the ingest, which starts last, before it is ready.
+    for (std::size_t p = 0; p < model.parts.size(); ++p) searchers.push_back(spawn_searcher(p));
+    for (auto& s : searchers) REQUIRE(!event(*s, "ready", scaled(seconds(10))).is_null());
     start_ingest();
   }
   ~Pipeline() {
@@ -61,10 +60,13 @@ struct Pipeline {
         "mocap-selector", model_path, {"--deadline-ms", kDeadline, "--stale-ms", kDeadline}));
     REQUIRE(!event(*selector, "ready", scaled(seconds(10))).is_null());
   }
-  void start_searcher(std::size_t p) {
-    searchers[p] = std::make_unique<ChildProcess>(ep.args(
+  std::unique_ptr<ChildProcess> spawn_searcher(std::size_t p) const {
+    return std::make_unique<ChildProcess>(ep.args(
         "mocap-searcher", model_path,
         {"--part", model.parts[p].name, "--deadline-ms", kDeadline, "--stale-ms", kDeadline}));
+  }
+  void start_searcher(std::size_t p) {
+    searchers[p] = spawn_searcher(p);
     REQUIRE(!event(*searchers[p], "ready", scaled(seconds(10))).is_null());
   }
   void start_ingest() {

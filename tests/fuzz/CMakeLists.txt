@@ -9,8 +9,9 @@ endif()
 
 # The library under test gets the coverage instrumentation libFuzzer steers by, and ASan+UBSan,
 # through the same per-target interface as MOCAP_SANITIZE; only the fuzz programs link libFuzzer.
+# Line tables are all a crash's stack needs.
 set(mocap_fuzz_flags -fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=all
-                     -fno-omit-frame-pointer -g)
+                     -fno-omit-frame-pointer -gline-tables-only)
 target_compile_options(mocap_warnings INTERFACE ${mocap_fuzz_flags})
 target_link_options(mocap_warnings INTERFACE -fsanitize=address,undefined)
 
