@@ -37,8 +37,9 @@ export TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1:ignore_noninstrumen
 
 echo "== asan+ubsan build ($asan_dir)"
 start=$SECONDS
-# Line tables only: a report's stack names every frame's file and line, and the build takes a
-# fifth less time than with full debug information.
+# Line tables only: a report's stack still names every frame's file and line, and a file
+# compiles about a fifth faster than with full debug information (the build as a whole: 352 s
+# against 378 s, session 15).
 cmake -S . -B "$asan_dir" -G Ninja -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O2 -gline-tables-only -DNDEBUG" \
   -DMOCAP_SANITIZE=ON -DMOCAP_FUZZ=ON -DMOCAP_BUILD_BENCHMARKS=OFF >/dev/null
