@@ -13,8 +13,8 @@ targets=(trc c3d parts model wire)
 cmake --build "$build" --target fuzz_all --parallel 2
 # The targets run side by side, as many at a time as there are cores (MOCAP_FUZZ_JOBS): each
 # fuzzer is one thread, so each still gets its full time of one core.
-jobs=${MOCAP_FUZZ_JOBS:-$(nproc)}
-[ "$jobs" -ge 1 ] || jobs=1
+at_once=${MOCAP_FUZZ_JOBS:-$(nproc)}
+[ "$at_once" -ge 1 ] || at_once=1
 
 fuzz_one() {
   local target=$1 work="$build/fuzz-work/$1" artifacts="$build/fuzz-artifacts/$1"
@@ -28,10 +28,10 @@ fuzz_one() {
     "$work" tests/fuzz/regressions/"$target" >"$log" 2>&1
 }
 
-echo "== fuzz ${targets[*]} (${seconds} s each, $jobs at a time)"
+echo "== fuzz ${targets[*]} (${seconds} s each, $at_once at a time)"
 declare -A pids
 for target in "${targets[@]}"; do
-  while [ "$(jobs -rp | wc -l)" -ge "$jobs" ]; do wait -n || true; done
+  while [ "$(jobs -rp | wc -l)" -ge "$at_once" ]; do wait -n || true; done
   fuzz_one "$target" &
   pids[$target]=$!
 done
