@@ -94,20 +94,57 @@ class Chooser {
       for (; at > 0 && before(part, s_.order[at - 1]); --at) s_.order[at] = s_.order[at - 1];
       s_.order[at] = part;
     }
-    s_.bound.assign(s_.order.size() + 1, 0);
-    for (std::size_t k = s_.order.size(); k-- > 0;) {
-      const auto& sc = scores_[uz(s_.order[k])];
-      s_.bound[k] = s_.bound[k + 1] + std::max(0.0, *std::max_element(sc.begin(), sc.end()));
-    }
     s_.chosen.assign(parts, -1);
     s_.best.assign(parts, -1);
     make_room(s_.owner, points);
     s_.owner.assign(points, -1);
+    make_room(s_.point_group, points);
+    s_.point_group.resize(points);
+    s_.slot_base.assign(parts + 1, 0);
+    for (std::size_t p = 0; p < parts; ++p) {
+      const std::size_t candidates = sets[p] ? sets[p]->size() : 0;
+      s_.slot_base[p + 1] = s_.slot_base[p] + candidates * model.parts[p].size();
+    }
+    make_room(s_.slot_scores, s_.slot_base[parts]);
+    s_.slot_scores.assign(s_.slot_base[parts], std::numeric_limits<double>::quiet_NaN());
     build_pair_terms();
   }
 
+  /// The choice for every part, in groups. Parts no chain of links joins add their scores
+  /// independently and compete only for points, so each group of linked parts is solved on its
+  /// own; where two groups' choices hold a common point, the two are merged and solved again,
+  /// until no point is held by two groups. The groups' best choices then make the best choice
+  /// of all (each group's best is the most it can add, whatever the others hold), found with
+  /// far fewer nodes than one search over every part when there are several subjects.
   std::size_t run() {
-    dfs(0, 0.0);
+    const std::size_t parts = model_.parts.size();
+    s_.group.resize(parts);
+    s_.unsolved.assign(parts, 0);
+    for (std::size_t p = 0; p < parts; ++p) s_.group[p] = static_cast<int>(p);
+    for (const int a : s_.order) {
+      for (int k = s_.linked_start[uz(a)]; k < s_.linked_start[uz(a) + 1]; ++k) {
+        if (model_.parts[uz(s_.linked[uz(k)])].rigid()) join(a, s_.linked[uz(k)]);
+      }
+    }
+    for (const int p : s_.order) s_.unsolved[uz(root(p))] = 1;
+    // Rounds: every group, then those merged, while nodes are left.
+    do {
+      // Each group of this round gets an equal share of the nodes left.
+      std::size_t groups = 0;
+      for (const int p : s_.order) groups += root(p) == p && s_.unsolved[uz(p)] ? 1 : 0;
+      for (const int first : s_.order) {
+        const int r = root(first);
+        if (!s_.unsolved[uz(r)]) continue;
+        s_.unsolved[uz(r)] = 0;
+        s_.active.clear();
+        for (const int p : s_.order) {
+          if (root(p) == r) s_.active.push_back(p);
+        }
+        limit_ = nodes_ + (max_nodes_ > nodes_ ? (max_nodes_ - nodes_) / groups : 0);
+        --groups;
+        solve_active();
+      }
+    } while (merge_overlaps() && nodes_ < max_nodes_);
     return nodes_;
   }
 
@@ -116,8 +153,12 @@ class Chooser {
 
   /// What candidate c loses by giving up the points earlier parts already hold (it keeps its
   /// pose and estimates those markers instead); -1 if fewer than 3 of its points would remain.
-  double shared_loss(int part, const Candidate& c) const {
+  /// Slot scores are worked out the first time a search node needs them: in a crowd the same
+  /// candidate is weighed at many nodes, and on one subject most are never weighed at all.
+  double shared_loss(int part, int i) const {
     const Part& p = model_.parts[uz(part)];
+    const Candidate& c = cand(part, i);
+    double* cached = &s_.slot_scores[s_.slot_base[uz(part)] + uz(i) * p.size()];
     double loss = 0;
     int kept = 0;
     for (std::size_t s = 0; s < c.points.size(); ++s) {
@@ -127,7 +168,8 @@ class Chooser {
         ++kept;
         continue;
       }
-      loss += slot_score(p, c, s);
+      if (std::isnan(cached[s])) cached[s] = slot_score(p, c, s);
+      loss += cached[s];
     }
     return kept >= 3 ? loss : -1.0;
   }
@@ -210,21 +252,69 @@ class Chooser {
     return cost;
   }
 
+  int root(int p) {
+    while (s_.group[uz(p)] != p) p = s_.group[uz(p)] = s_.group[uz(s_.group[uz(p)])];
+    return p;
+  }
+  void join(int a, int b) {
+    a = root(a);
+    b = root(b);
+    if (a != b) s_.group[uz(std::max(a, b))] = std::min(a, b);
+  }
+
+  /// Branch and bound over the parts in s_.active; their best choice goes to s_.best.
+  void solve_active() {
+    s_.bound.assign(s_.active.size() + 1, 0);
+    for (std::size_t k = s_.active.size(); k-- > 0;) {
+      const auto& sc = scores_[uz(s_.active[k])];
+      s_.bound[k] = s_.bound[k + 1] + std::max(0.0, *std::max_element(sc.begin(), sc.end()));
+    }
+    best_score_ = -kInf;
+    dfs(0, 0.0);
+  }
+
+  /// Merges every two groups whose choices hold a common point, and marks the merged groups
+  /// to be solved again. Whether any were merged.
+  bool merge_overlaps() {
+    std::fill(s_.point_group.begin(), s_.point_group.end(), -1);
+    bool merged = false;
+    for (const int p : s_.order) {
+      if (s_.best[uz(p)] < 0) continue;
+      const int g = root(p);
+      for (const int pt : cand(p, s_.best[uz(p)]).points) {
+        if (pt < 0) continue;
+        int& holder = s_.point_group[uz(pt)];
+        if (holder < 0) {
+          holder = g;
+        } else if (root(holder) != root(g)) {
+          join(holder, g);
+          s_.unsolved[uz(root(g))] = 1;
+          merged = true;
+        }
+      }
+    }
+    return merged;
+  }
+
+  /// Whether the search may go on: within its share of nodes, or still on its first way down
+  /// (a choice for every part, however poor, is always made).
+  bool budget_left() const { return nodes_ < limit_ || best_score_ == -kInf; }
+
   void dfs(std::size_t k, double score) {
     ++nodes_;
     if (score + s_.bound[k] <= best_score_ + 1e-9) return;
-    if (k == s_.order.size()) {
+    if (k == s_.active.size()) {
       best_score_ = score;
-      s_.best = s_.chosen;
+      for (const int p : s_.active) s_.best[uz(p)] = s_.chosen[uz(p)];
       return;
     }
-    const int part = s_.order[k];
+    const int part = s_.active[k];
     const CandidateSet& set = *sets_[uz(part)];
     const auto& sc = scores_[uz(part)];
-    for (std::size_t i = 0; i < set.size() && nodes_ < max_nodes_; ++i) {
+    for (std::size_t i = 0; i < set.size() && budget_left(); ++i) {
       if (score + sc[i] + s_.bound[k + 1] <= best_score_ + 1e-9) continue;
       const Candidate& c = set[i];
-      const double loss = shared_loss(part, c);
+      const double loss = shared_loss(part, static_cast<int>(i));
       if (loss < 0) continue;
       const double gain = sc[i] - loss - pair_cost(part, static_cast<int>(i));
       if (!std::isfinite(gain) || score + gain + s_.bound[k + 1] <= best_score_ + 1e-9) continue;
@@ -234,7 +324,7 @@ class Chooser {
       s_.chosen[uz(part)] = -1;
       release(c, part);
     }
-    if (nodes_ < max_nodes_) dfs(k + 1, score);
+    if (budget_left()) dfs(k + 1, score);
   }
 
   const Model& model_;
@@ -243,7 +333,9 @@ class Chooser {
   SelectScratch& s_;
   std::size_t max_nodes_;
   std::size_t nodes_ = 0;
-  double best_score_ = -std::numeric_limits<double>::infinity();
+  std::size_t limit_ = 0;  ///< the current group's search stops at this many nodes
+  static constexpr double kInf = std::numeric_limits<double>::infinity();
+  double best_score_ = -kInf;
 };
 
 bool labeled(const MarkerLabel& m) { return m.status != MarkerStatus::missing; }

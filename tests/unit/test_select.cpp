@@ -1,6 +1,11 @@
 #include <doctest/doctest.h>
 
+#include <array>
+#include <random>
+
+#include "mocap/calibrate.hpp"
 #include "mocap/labeler.hpp"
+#include "mocap/select.hpp"
 #include "toy_body.hpp"
 
 using namespace mocap;
@@ -123,4 +128,74 @@ TEST_CASE("without a previous frame two markers are labeled only when unambiguou
     if (l.markers[m].point < 0) continue;
     CHECK(kept_truth[static_cast<std::size_t>(l.markers[m].point)] == static_cast<int>(m));
   }
+}
+
+namespace {
+
+/// Two rigid squares that no link joins, as two props are: each moves on its own.
+Model two_unlinked_parts() {
+  PartsSpec spec;
+  spec.parts = {{"a", {"A1", "A2", "A3", "A4"}, {}}, {"b", {"B1", "B2", "B3", "B4"}, {}}};
+  const Vec3 a[4] = {{0, 0, 0}, {130, 0, 0}, {20, 90, 0}, {50, 40, 110}};
+  const Vec3 b[4] = {{0, 0, 0}, {80, 0, 0}, {0, 150, 0}, {40, 70, 60}};
+  std::mt19937 rng(5);
+  Trial t;
+  t.labels = spec.labels();
+  t.rate_hz = 100;
+  for (int f = 0; f < 100; ++f) {
+    const Pose pa = toy::random_pose(rng), pb = toy::random_pose(rng);
+    for (const auto& p : a) t.samples.push_back(pa.apply(p));
+    for (const auto& p : b) t.samples.push_back(pb.apply(p));
+  }
+  return calibrate(spec, {{"props", t}});
+}
+
+/// A candidate of `part` on `points` that fits its template exactly.
+void add_candidate(CandidateSet& set, const Part& part, std::array<int, 4> points, double score) {
+  Candidate& c = set.add(part.size());
+  c.pose = Pose{};
+  for (std::size_t s = 0; s < part.size(); ++s) {
+    c.points[s] = points[s];
+    c.positions[s] = part.shape[s];
+  }
+  c.observed = 4;
+  c.score = score;
+}
+
+}  // namespace
+
+TEST_CASE("parts no link joins are chosen for together where their best choices share points") {
+  const Model model = two_unlinked_parts();
+  REQUIRE(model.parts.size() == 2);
+  REQUIRE(!model.pair_linked[1]);
+  // Alone, each part's best candidate holds points 0-2. Together, the best is a's second
+  // choice and b's first (3.5 + 4 against 4 + 3 the other way round).
+  CandidateSet a, b;
+  a.part = 0;
+  b.part = 1;
+  add_candidate(a, model.parts[0], {0, 1, 2, 3}, 4.0);
+  add_candidate(a, model.parts[0], {4, 5, 6, 7}, 3.5);
+  add_candidate(b, model.parts[1], {0, 1, 2, 8}, 4.0);
+  add_candidate(b, model.parts[1], {9, 10, 11, 12}, 3.0);
+  std::vector<Vec3> points(13, Vec3{1, 2, 3});
+  const Cloud cloud{points.data(), points.size()};
+  Labeling out;
+  SelectScratch scratch;
+  select(model, cloud, {&a, &b}, nullptr, out, scratch);
+  for (int s = 0; s < 4; ++s) {
+    CHECK(out.markers[static_cast<std::size_t>(model.find_marker("A1") + s)].point == 4 + s);
+  }
+  const int b_points[4] = {0, 1, 2, 8};
+  for (int s = 0; s < 4; ++s) {
+    CHECK(out.markers[static_cast<std::size_t>(model.find_marker("B1") + s)].point == b_points[s]);
+  }
+
+  // When the best choices share no point, each part keeps its own.
+  CandidateSet c;
+  c.part = 1;
+  add_candidate(c, model.parts[1], {9, 10, 11, 12}, 4.0);
+  add_candidate(c, model.parts[1], {0, 1, 2, 8}, 3.0);
+  select(model, cloud, {&a, &c}, nullptr, out, scratch);
+  CHECK(out.markers[static_cast<std::size_t>(model.find_marker("A1"))].point == 0);
+  CHECK(out.markers[static_cast<std::size_t>(model.find_marker("B1"))].point == 9);
 }
