@@ -157,6 +157,24 @@ void Model::index() {
     pair_ranges[a * n + b].push_back(static_cast<int>(i));
     pair_linked[a * n + b] = pair_linked[b * n + a] = 1;
   }
+  // Each part's subject or prop: the lowest part that a chain of linked parts reaches from it.
+  part_group.assign(n, -1);
+  std::vector<std::size_t> reached;
+  for (std::size_t p = 0; p < n; ++p) {
+    if (part_group[p] >= 0) continue;
+    part_group[p] = static_cast<int>(p);
+    reached.assign(1, p);
+    while (!reached.empty()) {
+      const std::size_t k = reached.back();
+      reached.pop_back();
+      for (std::size_t q = 0; q < n; ++q) {
+        if (pair_linked[k * n + q] && part_group[q] < 0) {
+          part_group[q] = static_cast<int>(p);
+          reached.push_back(q);
+        }
+      }
+    }
+  }
 }
 
 namespace {

@@ -117,21 +117,31 @@ class Chooser {
   /// of all (each group's best is the most it can add, whatever the others hold), found with
   /// far fewer nodes than one search over every part when there are several subjects.
   std::size_t run() {
-    const std::size_t parts = model_.parts.size();
-    s_.group.resize(parts);
-    s_.unsolved.assign(parts, 0);
-    for (std::size_t p = 0; p < parts; ++p) s_.group[p] = static_cast<int>(p);
-    for (const int a : s_.order) {
-      for (int k = s_.linked_start[uz(a)]; k < s_.linked_start[uz(a) + 1]; ++k) {
-        if (model_.parts[uz(s_.linked[uz(k)])].rigid()) join(a, s_.linked[uz(k)]);
+    // The groups begin as the model's subjects and props (coarser than the parts that links
+    // join this frame, which is as exact).
+    s_.group = model_.part_group;
+    s_.unsolved.assign(model_.parts.size(), 0);
+    std::size_t groups_at_first = 0;
+    if (s_.group.size() == model_.parts.size()) {  // else a model not indexed: one group
+      for (const int p : s_.order) {
+        char& mark = s_.unsolved[uz(s_.group[uz(p)])];
+        groups_at_first += mark ? 0 : 1;
+        mark = 1;
       }
     }
-    for (const int p : s_.order) s_.unsolved[uz(root(p))] = 1;
+    if (groups_at_first <= 1) {  // one subject: one search over every part
+      s_.active = s_.order;
+      limit_ = max_nodes_;
+      solve_active();
+      return nodes_;
+    }
     // Rounds: every group, then those merged, while nodes are left.
     do {
       // Each group of this round gets an equal share of the nodes left.
       std::size_t groups = 0;
-      for (const int p : s_.order) groups += root(p) == p && s_.unsolved[uz(p)] ? 1 : 0;
+      for (std::size_t r = 0; r < s_.unsolved.size(); ++r) {
+        groups += s_.unsolved[r] && root(static_cast<int>(r)) == static_cast<int>(r) ? 1 : 0;
+      }
       for (const int first : s_.order) {
         const int r = root(first);
         if (!s_.unsolved[uz(r)]) continue;

@@ -168,6 +168,8 @@ TEST_CASE("parts no link joins are chosen for together where their best choices 
   const Model model = two_unlinked_parts();
   REQUIRE(model.parts.size() == 2);
   REQUIRE(!model.pair_linked[1]);
+  CHECK(model.part_group == std::vector<int>{0, 1});
+  CHECK(toy::model().part_group == std::vector<int>{0, 0, 0});  // tip to lower to upper
   // Alone, each part's best candidate holds points 0-2. Together, the best is a's second
   // choice and b's first (3.5 + 4 against 4 + 3 the other way round).
   CandidateSet a, b;

@@ -441,6 +441,10 @@ TEST_CASE("synth crowd: the combined model calibrates and labels a clean crowd i
   const mocap::Model model = mocap::synth::crowd_model(3, 1);
   REQUIRE(model.marker_count() == 3 * 48 + 5);
   REQUIRE(model.parts.size() == 3 * 11 + 1);
+  // Each subject and the prop is one group of linked parts, which the selection solves alone.
+  for (std::size_t p = 0; p < model.parts.size(); ++p) {
+    CHECK(model.part_group[p] == static_cast<int>(p / 11 * 11));
+  }
   const Trial trial = mocap::synth::crowd(crowd_options(3, 1, 60));
   REQUIRE(trial.labels == model.markers);
   mocap::Labeler labeler(model);

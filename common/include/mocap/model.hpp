@@ -101,6 +101,8 @@ struct Model {
   std::vector<std::vector<std::pair<int, int>>> links_to;
   std::vector<std::vector<int>> pair_ranges;  ///< parts x parts: link_ranges from a to b
   std::vector<char> pair_linked;  ///< parts x parts: a range or a link joins the two parts
+  /// Per part: the lowest part a chain of linked parts reaches from it (one per subject or prop).
+  std::vector<int> part_group;
   std::string info_json;  ///< free-form provenance (trials used, ignored labels), kept as JSON text
 
   std::size_t marker_count() const { return markers.size(); }
