@@ -22,6 +22,31 @@ void make_room(std::vector<T>& v, std::size_t n) {
 
 }  // namespace
 
+void KeyTable::start_table() {
+  reserve();
+  if (++stamp_ == 0) {  // the stamp came round: forget every old entry
+    for (Slot& slot : slots_) slot.stamp = 0;
+    stamp_ = 1;
+  }
+  for (std::size_t i = 0; i < count_; ++i) put(list_[i].key, list_[i].value);
+  hashed_ = true;
+}
+
+void KeyTable::insert_slowly(std::uint64_t key, std::uint32_t value) {
+  if (!hashed_) start_table();
+  if (2 * (count_ + 1) > slots_.size()) {  // grow, moving the current entries over
+    spare_.swap(slots_);
+    slots_.assign(2 * spare_.size(), Slot{});
+    const std::uint32_t stamp = stamp_;
+    stamp_ = 1;
+    for (const Slot& slot : spare_) {
+      if (slot.stamp == stamp) put(slot.key, slot.value);
+    }
+  }
+  put(key, value);
+  ++count_;
+}
+
 void CandidateSet::reserve(std::size_t candidates, std::size_t slots) {
   if (pool_.size() >= candidates) return;
   const std::size_t had = pool_.size();
@@ -356,11 +381,11 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
   const std::size_t n = part.size();
   const std::size_t seeds = std::min(options.max_seeds, part.seeds.size());
   CandidateSet::Scratch& scratch = out.scratch;
-  scratch.keys.clear();
+  scratch.assignments.clear();
+  scratch.assignments.reserve();
+  scratch.triples.reserve();
   scratch.tight.clear();
-  make_room(scratch.keys, 64);
   make_room(scratch.tight, 64);
-  make_room(scratch.triples, 64);
   make_room(scratch.others, n);
   gather_exemplars(part, scratch);
   if (scratch.from.size() < n) scratch.from.resize(n);
@@ -393,7 +418,7 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
     scratch.triples.clear();
     for (std::size_t i = 0; i < out.size(); ++i) {
       const auto& pts = out[i].points;
-      scratch.triples.push_back(triple_key(pts[sa], pts[sb], pts[sc]));
+      scratch.triples.insert(triple_key(pts[sa], pts[sb], pts[sc]), 0);
     }
     // Triangle p-q-r placed on the seed a-b-c, vertex order as given. A part of three markers
     // is whole on any triangle; a bare one of a larger part waits in scratch.bare.
@@ -401,9 +426,7 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
       if (r == p || r == q) return;
       // Another seed of this part already found the placement holding this triangle.
       const std::uint64_t triple = triple_key(p, q, r);
-      for (const std::uint64_t t : scratch.triples) {
-        if (t == triple) return;
-      }
+      if (scratch.triples.find(triple, [](std::uint32_t) { return true; })) return;
       const Vec3 to[3] = {cloud.points[p], cloud.points[q], cloud.points[r]};
       const Pose pose = fit_triangle(seed_shape, to);
       if (!finish_bare && n > 3 &&
@@ -414,15 +437,14 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
       Candidate& c = out.add(n);
       const bool is_tight = place_from_seed(part, cloud, table, seed, pose, p, q, r, scratch, c);
       const std::uint64_t key = points_key(c.points);
-      for (std::size_t i = 0; i + 1 < out.size(); ++i) {
-        if (scratch.keys[i] == key && same_assignment(out[i], c)) {
-          out.pop();
-          return;
-        }
+      if (scratch.assignments.find(key,
+                                   [&](std::uint32_t i) { return same_assignment(out[i], c); })) {
+        out.pop();
+        return;
       }
-      scratch.keys.push_back(key);
+      scratch.assignments.insert(key, static_cast<std::uint32_t>(out.size() - 1));
       scratch.tight.push_back(is_tight ? 1 : 0);
-      scratch.triples.push_back(triple);
+      scratch.triples.insert(triple, 0);
     };
     // The seed's sides, each a pair of its vertices (0, 1, 2 for a, b, c). A side matches a
     // length when |length - distance| <= tolerance, in float as the table holds lengths.

@@ -1,6 +1,8 @@
 #include <doctest/doctest.h>
 
 #include <algorithm>
+#include <cstdint>
+#include <vector>
 
 #include "mocap/search.hpp"
 #include "toy_body.hpp"
@@ -178,4 +180,36 @@ TEST_CASE("a set reused across frames follows exemplars that change, and other p
   // The same set for another part of the same size.
   search_part(model, 1, cloud, table, reused);
   CHECK(reused[0].score == fresh_score(1));
+}
+
+TEST_CASE("KeyTable: entries by key, several per key, emptied by clear, growing past its start") {
+  KeyTable table;
+  auto values_of = [&](std::uint64_t key) {
+    std::vector<std::uint32_t> values;
+    table.find(key, [&](std::uint32_t v) {
+      values.push_back(v);
+      return false;  // go on to every entry of the key
+    });
+    std::sort(values.begin(), values.end());
+    return values;
+  };
+  CHECK(!table.find(7, [](std::uint32_t) { return true; }));  // empty, never grown
+  table.insert(7, 1);
+  table.insert(7, 2);
+  table.insert(9, 3);
+  CHECK(values_of(7) == std::vector<std::uint32_t>{1, 2});
+  CHECK(values_of(9) == std::vector<std::uint32_t>{3});
+  CHECK(values_of(8).empty());
+  CHECK(table.find(7, [](std::uint32_t v) { return v == 2; }));
+  table.clear();
+  CHECK(values_of(7).empty());
+  // Far more entries than its first room for 128, keys that share their low bits.
+  for (std::uint32_t i = 0; i < 1000; ++i) table.insert(std::uint64_t{i} << 40, i);
+  for (std::uint32_t i = 0; i < 1000; ++i) {
+    REQUIRE(values_of(std::uint64_t{i} << 40) == std::vector<std::uint32_t>{i});
+  }
+  table.clear();
+  table.insert(5, 4);
+  CHECK(values_of(5) == std::vector<std::uint32_t>{4});
+  CHECK(values_of(std::uint64_t{3} << 40).empty());
 }

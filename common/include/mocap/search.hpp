@@ -28,6 +28,75 @@ struct Candidate {
   double score = 0;
 };
 
+/// Multimap of 64-bit keys to 32-bit values (several entries may share a key) that clear()
+/// empties at once. Up to 16 entries are a list scanned in order; beyond, an open-addressed
+/// table whose entries of an earlier stamp count as empty. Keeps its storage between frames:
+/// the table starts with room for 128 entries and doubles when half full.
+class KeyTable {
+ public:
+  void clear() {
+    count_ = 0;
+    hashed_ = false;
+  }
+  /// Calls f(value) for the entries of `key`, until f returns true; whether one did.
+  template <typename F>
+  bool find(std::uint64_t key, F&& f) const {
+    if (!hashed_) {
+      for (std::size_t i = 0; i < count_; ++i) {
+        if (list_[i].key == key && f(list_[i].value)) return true;
+      }
+      return false;
+    }
+    for (std::size_t i = home(key);; i = (i + 1) & (slots_.size() - 1)) {
+      const Slot& slot = slots_[i];
+      if (slot.stamp != stamp_) return false;
+      if (slot.key == key && f(slot.value)) return true;
+    }
+  }
+  void insert(std::uint64_t key, std::uint32_t value) {
+    if (!hashed_ && count_ < kListed) {
+      list_[count_++] = {key, value};
+    } else if (hashed_ && 2 * (count_ + 1) <= slots_.size()) {
+      put(key, value);
+      ++count_;
+    } else {
+      insert_slowly(key, value);
+    }
+  }
+  /// Makes the table's storage now rather than when the list first overflows.
+  void reserve() {
+    if (slots_.empty()) slots_.assign(256, Slot{});
+  }
+
+ private:
+  struct Entry {
+    std::uint64_t key = 0;
+    std::uint32_t value = 0;
+  };
+  struct Slot {
+    std::uint64_t key = 0;
+    std::uint32_t stamp = 0, value = 0;
+  };
+  static constexpr std::size_t kListed = 16;
+  std::size_t home(std::uint64_t key) const {
+    return static_cast<std::size_t>((key * 0x9E3779B97F4A7C15ull) >> 32) & (slots_.size() - 1);
+  }
+  /// Into the table, which has room.
+  void put(std::uint64_t key, std::uint32_t value) {
+    std::size_t i = home(key);
+    while (slots_[i].stamp == stamp_) i = (i + 1) & (slots_.size() - 1);
+    slots_[i] = {key, stamp_, value};
+  }
+  void start_table();  ///< an empty table, then the list into it
+  void insert_slowly(std::uint64_t key, std::uint32_t value);  ///< a full list or table
+
+  std::array<Entry, kListed> list_;
+  std::vector<Slot> slots_, spare_;
+  std::uint32_t stamp_ = 0;
+  std::size_t count_ = 0;
+  bool hashed_ = false;
+};
+
 /// The candidates of one part for one frame, best first. Keeps its storage between frames.
 class CandidateSet {
  public:
@@ -53,10 +122,10 @@ class CandidateSet {
     std::vector<std::uint32_t> head, next;
     std::vector<std::uint16_t> neighbours;
     static constexpr std::uint32_t kNoEntry = 0xFFFFFFFFu;
-    std::vector<std::uint64_t> keys;       ///< per candidate: hash of its points
+    KeyTable assignments;                  ///< the candidates (values) by hash of their points
     std::vector<char> tight;               ///< per candidate: all markers but one fit closely
     std::vector<std::array<int, 3>> bare;  ///< triangles of one seed that found no other marker
-    std::vector<std::uint64_t> triples;    ///< per candidate: its points on the current seed
+    KeyTable triples;                      ///< the candidates' points on the current seed
     std::vector<Vec3> from, to;            ///< one placement's template and observed points
     std::vector<std::size_t> others;       ///< the slots off the current seed
     std::vector<float> columns;            ///< the part's shape exemplars, by pair
