@@ -98,8 +98,6 @@ class Chooser {
     s_.best.assign(parts, -1);
     make_room(s_.owner, points);
     s_.owner.assign(points, -1);
-    make_room(s_.point_group, points);
-    s_.point_group.resize(points);
     s_.slot_base.assign(parts + 1, 0);
     for (std::size_t p = 0; p < parts; ++p) {
       const std::size_t candidates = sets[p] ? sets[p]->size() : 0;
@@ -286,7 +284,8 @@ class Chooser {
   /// Merges every two groups whose choices hold a common point, and marks the merged groups
   /// to be solved again. Whether any were merged.
   bool merge_overlaps() {
-    std::fill(s_.point_group.begin(), s_.point_group.end(), -1);
+    make_room(s_.point_group, s_.owner.size());  // owner: one per point
+    s_.point_group.assign(s_.owner.size(), -1);
     bool merged = false;
     for (const int p : s_.order) {
       if (s_.best[uz(p)] < 0) continue;
