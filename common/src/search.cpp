@@ -51,6 +51,10 @@ void CandidateSet::reserve(std::size_t candidates, std::size_t slots) {
   if (pool_.size() >= candidates) return;
   const std::size_t had = pool_.size();
   pool_.resize(candidates);
+  // sort_and_trim()'s indices, made with the pool rather than when a frame first needs them.
+  rank_.reserve(candidates);
+  at_.reserve(candidates);
+  where_.reserve(candidates);
   for (std::size_t i = had; i < pool_.size(); ++i) {
     pool_[i].points.reserve(slots);
     pool_[i].positions.reserve(slots);
@@ -70,14 +74,41 @@ Candidate& CandidateSet::add(std::size_t slots) {
 }
 
 void CandidateSet::sort_and_trim(std::size_t limit) {
-  // Sorted in place (swapping keeps the inner buffers alive), on a total order: equal scores are
-  // ranked by their points, so the order does not depend on the order the search found them in.
-  std::sort(pool_.begin(), pool_.begin() + static_cast<std::ptrdiff_t>(size_),
-            [](const Candidate& a, const Candidate& b) {
-              if (a.score != b.score) return a.score > b.score;
-              return a.points < b.points;
-            });
-  size_ = std::min(size_, limit);
+  // Ranked on a total order: equal scores by their points, so the order does not depend on the
+  // order the search found them in (no two candidates have the same points). Indices are ranked,
+  // only as far as the best `limit`, and only those candidates are then swapped into place
+  // (swapping keeps their inner buffers alive): in an occluded crowd a part has dozens.
+  auto before = [](const Candidate& a, const Candidate& b) {
+    if (a.score != b.score) return a.score > b.score;
+    return a.points < b.points;
+  };
+  if (size_ <= limit) {  // none dropped: sorted in place
+    std::sort(pool_.begin(), pool_.begin() + static_cast<std::ptrdiff_t>(size_), before);
+    return;
+  }
+  const std::size_t keep = limit;
+  rank_.resize(size_);
+  for (std::size_t i = 0; i < size_; ++i) rank_[i] = static_cast<std::uint32_t>(i);
+  auto ranks_before = [&](std::uint32_t x, std::uint32_t y) { return before(pool_[x], pool_[y]); };
+  const auto first = rank_.begin(), kept = first + static_cast<std::ptrdiff_t>(keep);
+  std::nth_element(first, kept, rank_.end(), ranks_before);
+  std::sort(first, kept, ranks_before);
+  // at_[position]: the candidate there now; where_[candidate]: its position now.
+  at_.resize(size_);
+  where_.resize(size_);
+  for (std::size_t i = 0; i < size_; ++i) at_[i] = where_[i] = static_cast<std::uint32_t>(i);
+  for (std::size_t k = 0; k < keep; ++k) {
+    const std::uint32_t wanted = rank_[k];
+    const std::uint32_t from = where_[wanted];
+    if (from == k) continue;
+    std::swap(pool_[k], pool_[from]);
+    const std::uint32_t displaced = at_[k];
+    at_[from] = displaced;
+    where_[displaced] = from;
+    at_[k] = wanted;
+    where_[wanted] = static_cast<std::uint32_t>(k);
+  }
+  size_ = keep;
 }
 
 namespace {
@@ -282,9 +313,11 @@ bool reaches_another(const Part& part, const Cloud& cloud, const DistanceTable& 
 }
 
 /// Completes a candidate from its seed triangle, placed at `pose`: other vertices, final fit and
-/// score (the slots to look up are scratch.others). Returns whether the fit is tight.
+/// score (the slots to look up are scratch.others). A bare triangle, one that reaches_another()
+/// found reaching no other marker at this pose, skips the look-ups: they would find nothing.
+/// Returns whether the fit is tight.
 bool place_from_seed(const Part& part, const Cloud& cloud, const DistanceTable& table,
-                     const SeedTriangle& seed, const Pose& pose, int p, int q, int r,
+                     const SeedTriangle& seed, const Pose& pose, int p, int q, int r, bool bare,
                      CandidateSet::Scratch& scratch, Candidate& c) {
   const auto a = static_cast<std::size_t>(seed.a), b = static_cast<std::size_t>(seed.b),
              cs = static_cast<std::size_t>(seed.c);
@@ -295,6 +328,7 @@ bool place_from_seed(const Part& part, const Cloud& cloud, const DistanceTable& 
   c.positions[b] = cloud.points[q];
   c.positions[cs] = cloud.points[r];
   c.pose = pose;
+  if (bare) return finish_candidate(part, table, scratch, c);
   bool grew = false;
   for (const std::size_t s : scratch.others) {
     const int found = nearest_free(table, cloud, c, c.pose.apply(part.shape[s]), part.radius[s]);
@@ -384,8 +418,6 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
   scratch.assignments.clear();
   scratch.assignments.reserve();
   scratch.triples.reserve();
-  scratch.tight.clear();
-  make_room(scratch.tight, 64);
   make_room(scratch.others, n);
   gather_exemplars(part, scratch);
   if (scratch.from.size() < n) scratch.from.resize(n);
@@ -395,16 +427,11 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
   // whole, does not need; and later seeds, there for when earlier ones are occluded or deformed,
   // can only find the placement again. (A loose fit of every marker may be the part shifted onto
   // its neighbours' points, so it does not count.)
-  auto complete = [&] {
-    for (std::size_t i = 0; i < out.size(); ++i) {
-      if (out[i].observed == static_cast<int>(n) && scratch.tight[i]) return true;
-    }
-    return false;
-  };
+  bool complete = false;
   scratch.bare.clear();
   make_room(scratch.bare, 64);
   for (std::size_t k = 0; k < seeds; ++k) {
-    if (complete()) break;
+    if (complete) break;
     const SeedTriangle& seed = part.seeds[k];
     const auto sa = static_cast<std::size_t>(seed.a), sb = static_cast<std::size_t>(seed.b),
                sc = static_cast<std::size_t>(seed.c);
@@ -421,21 +448,27 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
       scratch.triples.insert(triple_key(pts[sa], pts[sb], pts[sc]), 0);
     }
     // Triangle p-q-r placed on the seed a-b-c, vertex order as given. A part of three markers
-    // is whole on any triangle; a bare one of a larger part waits in scratch.bare.
-    auto try_triangle = [&](int p, int q, int r, bool finish_bare) {
+    // is whole on any triangle; a bare one of a larger part waits in scratch.bare, with the pose
+    // it was found at, unless the part is complete already.
+    auto try_triangle = [&](int p, int q, int r, const Pose* bare_pose) {
       if (r == p || r == q) return;
       // Another seed of this part already found the placement holding this triangle.
       const std::uint64_t triple = triple_key(p, q, r);
       if (scratch.triples.find(triple, [](std::uint32_t) { return true; })) return;
-      const Vec3 to[3] = {cloud.points[p], cloud.points[q], cloud.points[r]};
-      const Pose pose = fit_triangle(seed_shape, to);
-      if (!finish_bare && n > 3 &&
-          !reaches_another(part, cloud, table, scratch.others, pose, p, q, r)) {
-        scratch.bare.push_back({p, q, r});
-        return;
+      Pose pose;
+      if (bare_pose) {
+        pose = *bare_pose;
+      } else {
+        const Vec3 to[3] = {cloud.points[p], cloud.points[q], cloud.points[r]};
+        pose = fit_triangle(seed_shape, to);
+        if (n > 3 && !reaches_another(part, cloud, table, scratch.others, pose, p, q, r)) {
+          if (!complete) scratch.bare.push_back({{p, q, r}, pose});
+          return;
+        }
       }
       Candidate& c = out.add(n);
-      const bool is_tight = place_from_seed(part, cloud, table, seed, pose, p, q, r, scratch, c);
+      const bool is_tight = place_from_seed(part, cloud, table, seed, pose, p, q, r,
+                                            bare_pose != nullptr, scratch, c);
       const std::uint64_t key = points_key(c.points);
       if (scratch.assignments.find(key,
                                    [&](std::uint32_t i) { return same_assignment(out[i], c); })) {
@@ -443,7 +476,7 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
         return;
       }
       scratch.assignments.insert(key, static_cast<std::uint32_t>(out.size() - 1));
-      scratch.tight.push_back(is_tight ? 1 : 0);
+      complete |= is_tight && c.observed == static_cast<int>(n);
       scratch.triples.insert(triple, 0);
     };
     // The seed's sides, each a pair of its vertices (0, 1, 2 for a, b, c). A side matches a
@@ -492,7 +525,7 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
       t[first] = at_first;
       t[second] = at_second;
       t[third] = at_third;
-      try_triangle(t[0], t[1], t[2], false);
+      try_triangle(t[0], t[1], t[2], nullptr);
     };
     // Where the index does not reach the listed side's length, a pass over the two rows.
     const bool indexed = listed.hi() <= table.max_length();
@@ -524,8 +557,9 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
       }
     });
     // The bare triangles, in the order found, when this seed placed no whole part.
-    if (!scratch.bare.empty() && !complete()) {
-      for (const auto& t : scratch.bare) try_triangle(t[0], t[1], t[2], true);
+    if (!scratch.bare.empty() && !complete) {
+      for (const auto& t : scratch.bare)
+        try_triangle(t.points[0], t.points[1], t.points[2], &t.pose);
     }
     scratch.bare.clear();
   }

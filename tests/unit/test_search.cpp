@@ -142,6 +142,37 @@ TEST_CASE("equal scores are ranked by their points, whatever order they were add
   }
 }
 
+TEST_CASE("trimming keeps the best candidates in rank order, and their own buffers") {
+  // More candidates than the limit, in a scrambled order, with tied scores: the kept ones must
+  // be the first `limit` of a full sort, each with its own points and positions.
+  CandidateSet set;
+  for (const std::size_t count : {std::size_t{5}, std::size_t{40}, std::size_t{200}}) {
+    for (const std::size_t limit : {std::size_t{0}, std::size_t{1}, std::size_t{16}}) {
+      set.clear();
+      std::vector<std::pair<double, std::vector<int>>> expected;
+      for (std::size_t k = 0; k < count; ++k) {
+        const int id = static_cast<int>((k * 37) % count);  // every id once, out of order
+        Candidate& c = set.add(3);
+        c.points = {id % 7, id, -1};
+        c.positions[0] = {double(id), 0, 0};
+        c.score = double(id % 5);  // ties, ranked by their points
+        expected.push_back({c.score, c.points});
+      }
+      std::sort(expected.begin(), expected.end(), [](const auto& a, const auto& b) {
+        if (a.first != b.first) return a.first > b.first;
+        return a.second < b.second;
+      });
+      set.sort_and_trim(limit);
+      REQUIRE(set.size() == std::min(count, limit));
+      for (std::size_t k = 0; k < set.size(); ++k) {
+        CHECK(set[k].score == expected[k].first);
+        CHECK(set[k].points == expected[k].second);
+        CHECK(set[k].positions[0].x == double(set[k].points[1]));
+      }
+    }
+  }
+}
+
 TEST_CASE("a set reused across frames follows exemplars that change, and other parts") {
   Model model = toy::model();
   const Frame fr = frame_of(2);

@@ -117,27 +117,32 @@ class CandidateSet {
 
   /// Buffers search_part() reuses from frame to frame, so that a steady stream allocates nothing.
   struct Scratch {
+    /// A triangle of one seed that found no other marker, and the pose it was found at.
+    struct Bare {
+      std::array<int, 3> points;
+      Pose pose;
+    };
     /// Per point, the points at one seed side's length, as linked lists: head[point] is the
     /// first entry (kNoEntry if none), next[entry] the one after, neighbours[entry] the point.
     std::vector<std::uint32_t> head, next;
     std::vector<std::uint16_t> neighbours;
     static constexpr std::uint32_t kNoEntry = 0xFFFFFFFFu;
-    KeyTable assignments;                  ///< the candidates (values) by hash of their points
-    std::vector<char> tight;               ///< per candidate: all markers but one fit closely
-    std::vector<std::array<int, 3>> bare;  ///< triangles of one seed that found no other marker
-    KeyTable triples;                      ///< the candidates' points on the current seed
-    std::vector<Vec3> from, to;            ///< one placement's template and observed points
-    std::vector<std::size_t> others;       ///< the slots off the current seed
-    std::vector<float> columns;            ///< the part's shape exemplars, by pair
-    std::vector<float> made_from;          ///< the exemplars `columns` holds, by exemplar
-    std::uint64_t made_from_stamp = 0;     ///< their part's shapes_stamp
-    std::vector<float> worst;              ///< per exemplar: largest difference from a candidate
+    KeyTable assignments;               ///< the candidates (values) by hash of their points
+    std::vector<Bare> bare;             ///< one seed's bare triangles, in the order found
+    KeyTable triples;                   ///< the candidates' points on the current seed
+    std::vector<Vec3> from, to;         ///< one placement's template and observed points
+    std::vector<std::size_t> others;    ///< the slots off the current seed
+    std::vector<float> columns;         ///< the part's shape exemplars, by pair
+    std::vector<float> made_from;       ///< the exemplars `columns` holds, by exemplar
+    std::uint64_t made_from_stamp = 0;  ///< their part's shapes_stamp
+    std::vector<float> worst;           ///< per exemplar: largest difference from a candidate
   };
   Scratch scratch;
 
  private:
   std::vector<Candidate> pool_;
   std::size_t size_ = 0;
+  std::vector<std::uint32_t> rank_, at_, where_;  ///< sort_and_trim()'s, as large as the pool
 };
 
 struct SearchOptions {
