@@ -409,21 +409,30 @@ void print_table(const Result& r, const Settings& s) {
         row.select.mean, row.select.p99, row.first_pass.mean, row.first_pass.p99, row.accuracy,
         row.wrong_rate);
   }
-  std::printf(
-      "growth exponent e (time ~ markers^e, least squares on log-log of the means): frame "
-      "%.2f (cpu %.2f), table %.2f, search %.2f, select %.2f\n",
-      r.frame, r.cpu, r.table, r.search, r.select);
-  std::printf("growth exponent of the medians: frame %.2f, table %.2f, search %.2f, select %.2f\n",
-              r.frame_p50, r.table_p50, r.search_p50, r.select_p50);
+  // An exponent needs two sizes or more; with one, say so rather than print "nan".
+  const bool fitted = r.rows.size() >= 2;
+  if (fitted) {
+    std::printf(
+        "growth exponent e (time ~ markers^e, least squares on log-log of the means): frame "
+        "%.2f (cpu %.2f), table %.2f, search %.2f, select %.2f\n",
+        r.frame, r.cpu, r.table, r.search, r.select);
+    std::printf(
+        "growth exponent of the medians: frame %.2f, table %.2f, search %.2f, select %.2f\n",
+        r.frame_p50, r.table_p50, r.search_p50, r.select_p50);
+  } else {
+    std::printf("growth exponent: needs two crowd sizes or more (--subjects)\n");
+  }
   std::printf("CPU time, us per frame, mean (stages: their wall-clock share of the frame's CPU)\n");
   std::printf("%7s %10s %10s %10s %10s\n", "markers", "frame", "table", "search", "select");
   for (const Row& row : r.rows) {
     std::printf("%7zu %10.1f %10.1f %10.1f %10.1f\n", row.scene_markers, row.cpu.mean,
                 row.table_cpu.mean, row.search_cpu.mean, row.select_cpu.mean);
   }
-  std::printf(
-      "growth exponent of the CPU times: frame %.2f, table %.2f, search %.2f, select %.2f\n", r.cpu,
-      r.table_cpu, r.search_cpu, r.select_cpu);
+  if (fitted) {
+    std::printf(
+        "growth exponent of the CPU times: frame %.2f, table %.2f, search %.2f, select %.2f\n",
+        r.cpu, r.table_cpu, r.search_cpu, r.select_cpu);
+  }
 }
 
 void write_latencies(const std::string& dir, const Result& r) {
