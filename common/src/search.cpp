@@ -454,7 +454,7 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
       if (r == p || r == q) return;
       // Another seed of this part already found the placement holding this triangle.
       const std::uint64_t triple = triple_key(p, q, r);
-      if (scratch.triples.find(triple, [](std::uint32_t) { return true; })) return;
+      if (scratch.triples.contains(triple)) return;
       Pose pose;
       if (bare_pose) {
         pose = *bare_pose;

@@ -224,13 +224,15 @@ TEST_CASE("KeyTable: entries by key, several per key, emptied by clear, growing 
     std::sort(values.begin(), values.end());
     return values;
   };
-  CHECK(!table.find(7, [](std::uint32_t) { return true; }));  // empty, never grown
+  CHECK(!table.contains(7));  // empty, never grown
   table.insert(7, 1);
   table.insert(7, 2);
   table.insert(9, 3);
   CHECK(values_of(7) == std::vector<std::uint32_t>{1, 2});
   CHECK(values_of(9) == std::vector<std::uint32_t>{3});
   CHECK(values_of(8).empty());
+  CHECK(table.contains(9));
+  CHECK(!table.contains(8));
   CHECK(table.find(7, [](std::uint32_t v) { return v == 2; }));
   table.clear();
   CHECK(values_of(7).empty());

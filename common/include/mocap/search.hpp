@@ -53,6 +53,10 @@ class KeyTable {
       if (slot.key == key && f(slot.value)) return true;
     }
   }
+  /// Whether any entry has `key` (for a table used as a set of keys).
+  bool contains(std::uint64_t key) const {
+    return find(key, [](std::uint32_t) { return true; });
+  }
   void insert(std::uint64_t key, std::uint32_t value) {
     if (!hashed_ && count_ < kListed) {
       list_[count_++] = {key, value};
@@ -129,7 +133,7 @@ class CandidateSet {
     static constexpr std::uint32_t kNoEntry = 0xFFFFFFFFu;
     KeyTable assignments;               ///< the candidates (values) by hash of their points
     std::vector<Bare> bare;             ///< one seed's bare triangles, in the order found
-    KeyTable triples;                   ///< the candidates' points on the current seed
+    KeyTable triples;                   ///< the candidates' points on the current seed (a set)
     std::vector<Vec3> from, to;         ///< one placement's template and observed points
     std::vector<std::size_t> others;    ///< the slots off the current seed
     std::vector<float> columns;         ///< the part's shape exemplars, by pair
