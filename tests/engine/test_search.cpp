@@ -4,7 +4,9 @@
 #include <cstdint>
 #include <vector>
 
+#include "mocap/engine/calibrate.hpp"
 #include "mocap/engine/search.hpp"
+#include "mocap/engine/trial.hpp"
 #include "toy_body.hpp"
 
 using namespace mocap;
@@ -122,6 +124,94 @@ TEST_CASE("a copy of three markers elsewhere is a candidate only while the part 
     CHECK(matches_truth(model, 0, set[0], fr));
     CHECK(set[0].observed == (whole ? 4 : 3));
     CHECK(holds_copy(set, fr) == !whole);
+  }
+}
+
+namespace {
+
+/// Two toy bodies in one model, "a" and "b" (labels A:..., B:...): the same marker set worn twice,
+/// or with `mirrored` the second one's markers placed as the mirror image of the first's. The
+/// second body is 1500 mm away and moves on its own.
+Model twin_model(bool mirrored, Trial* last_frame = nullptr) {
+  const Trial a = toy::trial(200, 1), b = toy::trial(200, 2);
+  PartsSpec spec;
+  for (const char* who : {"A:", "B:"}) {
+    for (PartSpec p : toy::parts().parts) {
+      p.name = std::string(who[0] == 'A' ? "a_" : "b_") + p.name;
+      for (auto& m : p.markers) m = who + m;
+      for (auto& m : p.links) m = who + m;
+      spec.parts.push_back(p);
+    }
+  }
+  Trial both;
+  for (const char* who : {"A:", "B:"}) {
+    for (const auto& l : a.labels) both.labels.push_back(who + l);
+  }
+  for (std::size_t f = 0; f < a.frame_count(); ++f) {
+    for (std::size_t m = 0; m < a.marker_count(); ++m) both.samples.push_back(a.at(f, m));
+    for (std::size_t m = 0; m < b.marker_count(); ++m) {
+      Vec3 p = b.at(f, m);
+      if (mirrored) p.x = -p.x;
+      both.samples.push_back(p + Vec3{1500, 0, 0});
+    }
+  }
+  if (last_frame) *last_frame = slice(both, {199, 199});
+  return calibrate(spec, {{"twins", both}});
+}
+
+}  // namespace
+
+TEST_CASE("parts of one shape are twins, but not a mirror image or another shape") {
+  const Model twins = twin_model(false);
+  REQUIRE(twins.shape_twins.size() == 6);
+  for (const char* name : {"a_upper", "a_lower", "b_upper", "b_lower"}) {
+    CAPTURE(name);
+    CHECK(twins.shape_twins[static_cast<std::size_t>(twins.find_part(name))] == 1);
+  }
+  CHECK(twins.shape_twins[static_cast<std::size_t>(twins.find_part("a_tip"))] == 0);
+  // The toy's parts are not flat: their mirror images fit no rotation of them.
+  const Model mirrored = twin_model(true);
+  for (const int t : mirrored.shape_twins) CHECK(t == 0);
+  for (const int t : toy::model().shape_twins) CHECK(t == 0);
+}
+
+TEST_CASE("a part with a twin is looked for on every instance, though one of them is whole") {
+  Trial frame;
+  const Model model = twin_model(false, &frame);
+  const int part = model.find_part("b_upper");
+  const Part& upper = model.parts[static_cast<std::size_t>(part)];
+  // Body A whole; body B without one marker of its upper part, so that only A's upper part is a
+  // whole placement of b_upper, found first or not as the seeds fall.
+  for (std::size_t hidden = 0; hidden < upper.size(); ++hidden) {
+    CAPTURE(hidden);
+    std::vector<Vec3> points;
+    std::vector<int> truth;
+    for (std::size_t m = 0; m < frame.marker_count(); ++m) {
+      if (static_cast<int>(m) == upper.markers[hidden]) continue;
+      points.push_back(frame.at(0, m));
+      truth.push_back(static_cast<int>(m));
+    }
+    DistanceTable table;
+    table.build(points.data(), points.size(), longest_seed_side(model));
+    CandidateSet set;
+    search_part(model, part, {points.data(), points.size()}, table, set);
+    const Part& twin_part = model.parts[static_cast<std::size_t>(model.find_part("a_upper"))];
+    bool own = false, twin = false;
+    for (std::size_t i = 0; i < set.size(); ++i) {
+      bool own_seen = true, twin_whole = true;
+      for (std::size_t s = 0; s < upper.size(); ++s) {
+        const int p = set[i].points[s];
+        const int m = p < 0 ? -1 : truth[static_cast<std::size_t>(p)];
+        // The hidden marker's slot may hold a point of the other part nearby: the selection
+        // sorts that out.
+        own_seen &= s == hidden || m == upper.markers[s];
+        twin_whole &= m == twin_part.markers[s];
+      }
+      own |= own_seen;
+      twin |= twin_whole;
+    }
+    CHECK(own);   // its own instance, on the three markers seen
+    CHECK(twin);  // and its twin's, whole
   }
 }
 

@@ -164,6 +164,91 @@ void index_seeds(Part& part) {
   cover_seeds(part);
 }
 
+/// A part's pairwise template distances, sorted: equal (within tolerance) for two parts of one
+/// shape, whatever the order of their slots.
+std::vector<double> sorted_distances(const Part& part) {
+  std::vector<double> d;
+  for (std::size_t i = 0; i < part.size(); ++i) {
+    for (std::size_t j = i + 1; j < part.size(); ++j)
+      d.push_back(part.distance[i * part.size() + j]);
+  }
+  std::sort(d.begin(), d.end());
+  return d;
+}
+
+/// Whether part q, seen whole, would be a close whole placement of part p, the kind that ends
+/// p's search: its slots matched to p's (each to the one whose distances to the others are most
+/// alike), q's template fitted onto p's puts all markers but one within kTightMisfit of p's
+/// radius of their own. A mirror image does not fit (the fit is a rotation), unless the layout
+/// is symmetric enough to be its own mirror image.
+bool same_shape(const Part& p, const Part& q, const std::vector<double>& p_sorted,
+                const std::vector<double>& q_sorted) {
+  const std::size_t n = p.size();
+  if (n < 3 || q.size() != n || p.shape.size() != n || q.shape.size() != n) return false;
+  double widest = 0;
+  for (const double t : p.tolerance) widest = std::max(widest, t);
+  for (std::size_t k = 0; k < p_sorted.size(); ++k) {
+    if (std::abs(p_sorted[k] - q_sorted[k]) > widest) return false;
+  }
+  // Each slot's distances to the others, sorted: what matches q's slots to p's.
+  auto profile = [n](const Part& part, std::size_t s) {
+    std::vector<double> d;
+    for (std::size_t o = 0; o < n; ++o) {
+      if (o != s) d.push_back(part.distance[s * n + o]);
+    }
+    std::sort(d.begin(), d.end());
+    return d;
+  };
+  std::vector<std::vector<double>> qp(n);
+  for (std::size_t s = 0; s < n; ++s) qp[s] = profile(q, s);
+  std::vector<char> taken(n, 0);
+  std::vector<Vec3> from(n), to(n);
+  for (std::size_t s = 0; s < n; ++s) {
+    const std::vector<double> ps = profile(p, s);
+    std::size_t best = n;
+    double best_gap = INFINITY;
+    for (std::size_t o = 0; o < n; ++o) {
+      if (taken[o]) continue;
+      double gap = 0;
+      for (std::size_t k = 0; k + 1 < n; ++k) gap = std::max(gap, std::abs(ps[k] - qp[o][k]));
+      if (gap < best_gap) {
+        best_gap = gap;
+        best = o;
+      }
+    }
+    taken[best] = 1;
+    from[s] = q.shape[best];
+    to[s] = p.shape[s];
+  }
+  const Pose pose = fit_rigid(from.data(), to.data(), n);
+  int loose = 0;
+  for (std::size_t s = 0; s < n; ++s) {
+    if (!(distance(pose.apply(from[s]), to[s]) <= kTightMisfit * p.radius[s])) ++loose;
+  }
+  return loose <= 1;
+}
+
+/// Per part, how many other parts of the model have its shape (see Model::shape_twins).
+std::vector<int> count_shape_twins(const std::vector<Part>& parts) {
+  std::vector<std::vector<double>> sorted(parts.size());
+  for (std::size_t p = 0; p < parts.size(); ++p) {
+    if (parts[p].rigid() && parts[p].radius.size() == parts[p].size()) {
+      sorted[p] = sorted_distances(parts[p]);
+    }
+  }
+  std::vector<int> twins(parts.size(), 0);
+  for (std::size_t p = 0; p < parts.size(); ++p) {
+    if (sorted[p].empty()) continue;
+    for (std::size_t q = 0; q < parts.size(); ++q) {
+      if (q != p && sorted[q].size() == sorted[p].size() &&
+          same_shape(parts[p], parts[q], sorted[p], sorted[q])) {
+        ++twins[p];
+      }
+    }
+  }
+  return twins;
+}
+
 }  // namespace
 
 void touch_shapes(Part& part) {
@@ -209,6 +294,7 @@ void Model::index() {
     pair_ranges[a * n + b].push_back(static_cast<int>(i));
     pair_linked[a * n + b] = pair_linked[b * n + a] = 1;
   }
+  shape_twins = count_shape_twins(parts);
   // Each part's subject or prop: the lowest part that a chain of linked parts reaches from it.
   part_group.assign(n, -1);
   std::vector<std::size_t> reached;

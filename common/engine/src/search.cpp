@@ -282,10 +282,6 @@ void fit_observed(const Part& part, Candidate& c, Vec3* from, Vec3* to) {
   c.pose = fit_rigid(from, to, n);
 }
 
-// A fit is tight when all its observed markers but one are within this share of their radius
-// (one marker may sit on a deforming spot, such as a toe).
-constexpr double kTightMisfit = 0.5;
-
 /// From the final pose: the observed count, the residual, the estimates of unseen markers and the
 /// score, each observed marker's misfit computed once for all of them (the residual summed in slot
 /// order, as rms_residual() sums it). Returns whether the fit is tight.
@@ -486,14 +482,15 @@ SidePlan plan_sides(const Part& part, const SeedTriangle& seed, const DistanceTa
 class PartSearch {
  public:
   PartSearch(const Part& part, const Cloud& cloud, const DistanceTable& table, std::size_t kept,
-             CandidateSet& out)
+             std::size_t wanted, CandidateSet& out)
       : part_(part),
         cloud_(cloud),
         table_(table),
         out_(out),
         s_(out.scratch),
         n_(part.size()),
-        kept_(kept) {
+        kept_(kept),
+        wanted_(wanted) {
     s_.assignments.clear();
     s_.assignments.reserve();
     s_.triples.reserve();
@@ -503,6 +500,8 @@ class PartSearch {
     if (s_.to.size() < n_) s_.to.resize(n_);
     s_.bare.clear();
     make_room(s_.bare, 64);
+    s_.whole.clear();
+    make_room(s_.whole, wanted_);
   }
 
   /// The first `seeds` seeds, until the part is complete.
@@ -606,13 +605,28 @@ class PartSearch {
       return;
     }
     s_.assignments.insert(key, static_cast<std::uint32_t>(out_.size() - 1));
-    // Once some placement holds every marker of the part, close to the template, a triangle
-    // that finds no other marker of the part is another reading of three points that the part,
-    // seen whole, does not need; and later seeds, there for when earlier ones are occluded or
-    // deformed, can only find the placement again. (A loose fit of every marker may be the part
-    // shifted onto its neighbours' points, so it does not count.)
-    complete_ |= is_tight && c.observed == static_cast<int>(n_);
+    // Once placements hold every marker of the part, close to the template, once for the part
+    // and once for each twin (another subject wearing the same markers stands just as well where
+    // the part is looked for), a triangle that finds no other marker of the part is another
+    // reading of three points that the part, seen whole, does not need; and later seeds, there
+    // for when earlier ones are occluded or deformed, can only find those placements again. (A
+    // loose fit of every marker may be the part shifted onto its neighbours' points, so it does
+    // not count.)
+    if (is_tight && c.observed == static_cast<int>(n_)) note_whole(out_.size() - 1);
     s_.triples.insert(triple, 0);
+  }
+
+  /// A close whole placement, counted unless it shares a point with one counted before (then it
+  /// is another reading of the same instance, not another instance).
+  void note_whole(std::size_t index) {
+    const Candidate& c = out_[index];
+    for (const std::uint32_t w : s_.whole) {
+      for (const int p : c.points) {
+        if (uses(out_[w], p)) return;
+      }
+    }
+    s_.whole.push_back(static_cast<std::uint32_t>(index));
+    complete_ = s_.whole.size() >= wanted_;
   }
 
   /// The seed's bare triangles, in the order found, when the seed placed no whole part and
@@ -645,7 +659,8 @@ class PartSearch {
   SeedTriangle seed_;
   TriangleTemplate seed_shape_;
   SidePlan plan_;
-  const std::size_t kept_;  ///< candidates kept at the end (SearchOptions::max_candidates)
+  const std::size_t kept_;    ///< candidates kept at the end (SearchOptions::max_candidates)
+  const std::size_t wanted_;  ///< close whole placements that complete the search: 1 + twins
   bool complete_ = false;
 };
 
@@ -657,7 +672,10 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
   out.part = part_index;
   const Part& part = model.parts[static_cast<std::size_t>(part_index)];
   if (!part.rigid() || cloud.size < 3) return;
-  PartSearch search(part, cloud, table, options.max_candidates, out);
+  const auto p = static_cast<std::size_t>(part_index);
+  const std::size_t twins =
+      p < model.shape_twins.size() ? static_cast<std::size_t>(model.shape_twins[p]) : 0;
+  PartSearch search(part, cloud, table, options.max_candidates, 1 + twins, out);
   search.run(std::min(options.max_seeds, part.seeds.size()));
   out.sort_and_trim(options.max_candidates);
 }

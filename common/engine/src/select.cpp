@@ -151,6 +151,7 @@ class Chooser {
     order_parts();
     reset_state(points);
     build_pair_terms();
+    rank_candidates();
   }
 
   /// The choice for every part, in groups. Parts no chain of links joins add their scores
@@ -195,6 +196,33 @@ class Chooser {
       std::size_t at = k;
       for (; at > 0 && before(part, s_.order[at - 1]); --at) s_.order[at] = s_.order[at - 1];
       s_.order[at] = part;
+    }
+  }
+
+  /// Each part's candidates by score with the hint, highest first (equal scores in set order):
+  /// the order the search tries them in. Its first way down is then each part's best reading
+  /// by the current frame and the past together, the bound that prunes the rest; in the set's
+  /// order (the frame's score alone) two subjects of one shape would be tried swapped about as
+  /// often as not, and the search spend its nodes before finding them apart.
+  void rank_candidates() {
+    const std::size_t parts = model_.parts.size();
+    s_.by_score_base.assign(parts + 1, 0);
+    for (std::size_t p = 0; p < parts; ++p) {
+      s_.by_score_base[p + 1] = s_.by_score_base[p] + (sets_[p] ? sets_[p]->size() : 0);
+    }
+    make_room(s_.by_score, s_.by_score_base[parts]);
+    s_.by_score.resize(s_.by_score_base[parts]);
+    for (std::size_t p = 0; p < parts; ++p) {
+      std::uint32_t* rank = s_.by_score.data() + s_.by_score_base[p];
+      const std::size_t n = s_.by_score_base[p + 1] - s_.by_score_base[p];
+      const auto& sc = scores_[p];
+      // An insertion sort: a part has at most max_candidates, and nothing is allocated.
+      for (std::size_t k = 0; k < n; ++k) {
+        const auto i = static_cast<std::uint32_t>(k);
+        std::size_t at = k;
+        for (; at > 0 && sc[i] > sc[rank[at - 1]]; --at) rank[at] = rank[at - 1];
+        rank[at] = i;
+      }
     }
   }
 
@@ -384,8 +412,11 @@ class Chooser {
     const int part = s_.active[k];
     const CandidateSet& set = *sets_[uz(part)];
     const auto& sc = scores_[uz(part)];
-    for (std::size_t i = 0; i < set.size() && budget_left(); ++i) {
-      if (score + sc[i] + s_.bound[k + 1] <= best_score_ + 1e-9) continue;
+    const std::uint32_t* ranked = s_.by_score.data() + s_.by_score_base[uz(part)];
+    for (std::size_t r = 0; r < set.size() && budget_left(); ++r) {
+      const std::size_t i = ranked[r];
+      // The rest score no more: none of them can beat the best either.
+      if (score + sc[i] + s_.bound[k + 1] <= best_score_ + 1e-9) break;
       const Candidate& c = set[i];
       const double loss = shared_loss(part, static_cast<int>(i));
       if (loss < 0) continue;

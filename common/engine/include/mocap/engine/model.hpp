@@ -26,6 +26,10 @@ struct PartLink {
   std::vector<Vec3> exemplars;
 };
 
+/// A placement of a part fits tightly when all its markers but one are within this share of
+/// their radius of where its pose puts them (one marker may sit on a deforming spot, a toe).
+inline constexpr double kTightMisfit = 0.5;
+
 /// One body part of a calibrated model.
 struct Part {
   std::string name;
@@ -108,6 +112,11 @@ struct Model {
   std::vector<char> pair_linked;  ///< parts x parts: a range or a link joins the two parts
   /// Per part: the lowest part a chain of linked parts reaches from it (one per subject or prop).
   std::vector<int> part_group;
+  /// Per part: how many other parts of the model would, seen whole, fit its template tightly
+  /// (kTightMisfit): the same marker set worn by several subjects, identical props. Each can
+  /// stand where the part is looked for, so its search does not stop at the first whole
+  /// placement.
+  std::vector<int> shape_twins;
   Provenance provenance;
 
   std::size_t marker_count() const { return markers.size(); }

@@ -140,6 +140,7 @@ class CandidateSet {
     std::vector<float> made_from;       ///< the exemplars `columns` holds, by exemplar
     std::uint64_t made_from_stamp = 0;  ///< their part's shapes_stamp
     std::vector<float> worst;           ///< per exemplar: largest difference from a candidate
+    std::vector<std::uint32_t> whole;   ///< close whole placements on disjoint points, by index
   };
   Scratch scratch;
 
@@ -159,9 +160,10 @@ struct SearchOptions {
 /// matched to the nearest unused observed point within the marker's radius, a rigid fit of the
 /// template to all found points, unseen vertices estimated from it; a candidate whose observed
 /// shape is unlike every shape exemplar of calibration scores lower. Duplicate placements are
-/// merged. Once a seed has placed the whole part closely, its triangles that found no other marker
-/// are dropped and later seeds are not tried. Loose groups (1-2 markers) yield no candidates:
-/// they are placed through their links.
+/// merged. Once seeds have placed the whole part closely, on disjoint points, as many times as the
+/// model has parts of its shape (Model::shape_twins: one more than its twins), their triangles
+/// that found no other marker are dropped and later seeds are not tried. Loose groups (1-2 markers)
+/// yield no candidates: they are placed through their links.
 void search_part(const Model& model, int part, const Cloud& cloud, const DistanceTable& table,
                  CandidateSet& out, const SearchOptions& options = {});
 

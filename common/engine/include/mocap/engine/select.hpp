@@ -1,5 +1,6 @@
 #pragma once
 
+#include <cstdint>
 #include <vector>
 
 #include "mocap/engine/labeling.hpp"
@@ -23,6 +24,8 @@ struct SelectScratch {
   std::vector<int> point_group;  ///< per point: the group whose choice holds it
   std::vector<double> bound;
   std::vector<std::vector<double>> scores;  ///< per part, per candidate
+  std::vector<std::uint32_t> by_score;      ///< per part: its candidates, highest score first
+  std::vector<std::size_t> by_score_base;   ///< per part: its offset into by_score
   std::vector<int> pair_index;              ///< parts x parts: offset into pair_terms or -1
   std::vector<int> linked, linked_start;    ///< per part: linked parts with candidates
   std::vector<double> pair_terms;           ///< per linked part pair: candidates x candidates
