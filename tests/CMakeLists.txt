@@ -112,6 +112,15 @@ if(MOCAP_BUILD_BENCHMARKS)
              COMMAND ${bin}/bench_scaling --subjects 1,2 --frames 30 --repeat 1)
     set_tests_properties(bench_scaling_smoke PROPERTIES TIMEOUT 300 LABELS bench)
   endif()
+  if(MOCAP_PYTHON)
+    add_test(NAME bench_two_subjects_smoke
+             COMMAND ${MOCAP_PYTHON} ${PROJECT_SOURCE_DIR}/bench/two_subjects.py
+                     --mocap ${bin}/mocap --out ${CMAKE_CURRENT_BINARY_DIR}/two_subjects
+                     --static ${PROJECT_SOURCE_DIR}/data/hamner_static.trc
+                     --trial ${PROJECT_SOURCE_DIR}/data/hamner_running.trc
+                     --parts ${PROJECT_SOURCE_DIR}/models/hamner41.parts.json --seeds 7)
+    set_tests_properties(bench_two_subjects_smoke PROPERTIES TIMEOUT 300 LABELS bench)
+  endif()
 endif()
 
 # libFuzzer targets and their replay tests: a separate clang build, see tests/fuzz/CMakeLists.txt.
