@@ -166,13 +166,16 @@ TEST_CASE("parts of one shape are twins, but not a mirror image or another shape
   REQUIRE(twins.shape_twins.size() == 6);
   for (const char* name : {"a_upper", "a_lower", "b_upper", "b_lower"}) {
     CAPTURE(name);
-    CHECK(twins.shape_twins[static_cast<std::size_t>(twins.find_part(name))] == 1);
+    const auto& of = twins.shape_twins[static_cast<std::size_t>(twins.find_part(name))];
+    REQUIRE(of.size() == 1);
+    const std::string other = std::string(name[0] == 'a' ? "b" : "a") + (name + 1);
+    CHECK(of[0] == twins.find_part(other));
   }
-  CHECK(twins.shape_twins[static_cast<std::size_t>(twins.find_part("a_tip"))] == 0);
+  CHECK(twins.shape_twins[static_cast<std::size_t>(twins.find_part("a_tip"))].empty());
   // The toy's parts are not flat: their mirror images fit no rotation of them.
   const Model mirrored = twin_model(true);
-  for (const int t : mirrored.shape_twins) CHECK(t == 0);
-  for (const int t : toy::model().shape_twins) CHECK(t == 0);
+  for (const auto& t : mirrored.shape_twins) CHECK(t.empty());
+  for (const auto& t : toy::model().shape_twins) CHECK(t.empty());
 }
 
 TEST_CASE("a part with a twin is looked for on every instance, though one of them is whole") {

@@ -228,21 +228,21 @@ bool same_shape(const Part& p, const Part& q, const std::vector<double>& p_sorte
   return loose <= 1;
 }
 
-/// Per part, how many other parts of the model have its shape (see Model::shape_twins).
-std::vector<int> count_shape_twins(const std::vector<Part>& parts) {
+/// Per part, the other parts of the model that have its shape (see Model::shape_twins).
+std::vector<std::vector<int>> find_shape_twins(const std::vector<Part>& parts) {
   std::vector<std::vector<double>> sorted(parts.size());
   for (std::size_t p = 0; p < parts.size(); ++p) {
     if (parts[p].rigid() && parts[p].radius.size() == parts[p].size()) {
       sorted[p] = sorted_distances(parts[p]);
     }
   }
-  std::vector<int> twins(parts.size(), 0);
+  std::vector<std::vector<int>> twins(parts.size());
   for (std::size_t p = 0; p < parts.size(); ++p) {
     if (sorted[p].empty()) continue;
     for (std::size_t q = 0; q < parts.size(); ++q) {
       if (q != p && sorted[q].size() == sorted[p].size() &&
           same_shape(parts[p], parts[q], sorted[p], sorted[q])) {
-        ++twins[p];
+        twins[p].push_back(static_cast<int>(q));
       }
     }
   }
@@ -294,7 +294,7 @@ void Model::index() {
     pair_ranges[a * n + b].push_back(static_cast<int>(i));
     pair_linked[a * n + b] = pair_linked[b * n + a] = 1;
   }
-  shape_twins = count_shape_twins(parts);
+  shape_twins = find_shape_twins(parts);
   // Each part's subject or prop: the lowest part that a chain of linked parts reaches from it.
   part_group.assign(n, -1);
   std::vector<std::size_t> reached;

@@ -673,8 +673,7 @@ void search_part(const Model& model, int part_index, const Cloud& cloud, const D
   const Part& part = model.parts[static_cast<std::size_t>(part_index)];
   if (!part.rigid() || cloud.size < 3) return;
   const auto p = static_cast<std::size_t>(part_index);
-  const std::size_t twins =
-      p < model.shape_twins.size() ? static_cast<std::size_t>(model.shape_twins[p]) : 0;
+  const std::size_t twins = p < model.shape_twins.size() ? model.shape_twins[p].size() : 0;
   PartSearch search(part, cloud, table, options.max_candidates, 1 + twins, out);
   search.run(std::min(options.max_seeds, part.seeds.size()));
   out.sort_and_trim(options.max_candidates);

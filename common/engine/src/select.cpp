@@ -370,7 +370,35 @@ class Chooser {
       s_.bound[k] = s_.bound[k + 1] + std::max(0.0, *std::max_element(sc.begin(), sc.end()));
     }
     best_score_ = -kInf;
+    solve_start_ = nodes_;
     dfs(0, 0.0);
+  }
+
+  /// What the parts from depth k on can still add given the choices above them: each its best
+  /// candidate that keeps 3 points and breaks no link to a chosen part, less what it would lose
+  /// to them. Tighter than s_.bound[k], which counts every part's best whatever was chosen, and
+  /// dearer: used once a search has run long (kForwardAfter), where the static bound has let it
+  /// wander among choices that cannot all be made.
+  double forward_bound(std::size_t k) {
+    // Its work counts against the budget, a node per kForwardPartsPerNode parts weighed.
+    nodes_ += (s_.active.size() - k) / kForwardPartsPerNode;
+    double total = 0;
+    for (std::size_t d = k; d < s_.active.size(); ++d) {
+      const int part = s_.active[d];
+      const auto& sc = scores_[uz(part)];
+      const std::uint32_t* ranked = s_.by_score.data() + s_.by_score_base[uz(part)];
+      double most = 0;
+      for (std::size_t r = 0; r < sc.size(); ++r) {
+        const std::size_t i = ranked[r];
+        if (sc[i] <= most) break;  // the rest score no more
+        const double loss = shared_loss(part, static_cast<int>(i));
+        if (loss < 0) continue;
+        const double gain = sc[i] - loss - pair_cost(part, static_cast<int>(i));
+        if (std::isfinite(gain)) most = std::max(most, gain);
+      }
+      total += most;
+    }
+    return total;
   }
 
   /// Merges every two groups whose choices hold a common point, and marks the merged groups
@@ -409,6 +437,9 @@ class Chooser {
       for (const int p : s_.active) s_.best[uz(p)] = s_.chosen[uz(p)];
       return;
     }
+    if (nodes_ - solve_start_ > kForwardAfter && score + forward_bound(k) <= best_score_ + 1e-9) {
+      return;
+    }
     const int part = s_.active[k];
     const CandidateSet& set = *sets_[uz(part)];
     const auto& sc = scores_[uz(part)];
@@ -437,7 +468,11 @@ class Chooser {
   SelectScratch& s_;
   std::size_t max_nodes_;
   std::size_t nodes_ = 0;
-  std::size_t limit_ = 0;  ///< the current group's search stops at this many nodes
+  std::size_t limit_ = 0;        ///< the current group's search stops at this many nodes
+  std::size_t solve_start_ = 0;  ///< nodes_ when the current group's search began
+  /// Nodes of one group's search after which each node also checks forward_bound().
+  static constexpr std::size_t kForwardAfter = 300;
+  static constexpr std::size_t kForwardPartsPerNode = 2;
   static constexpr double kInf = std::numeric_limits<double>::infinity();
   double best_score_ = -kInf;
 };

@@ -112,11 +112,11 @@ struct Model {
   std::vector<char> pair_linked;  ///< parts x parts: a range or a link joins the two parts
   /// Per part: the lowest part a chain of linked parts reaches from it (one per subject or prop).
   std::vector<int> part_group;
-  /// Per part: how many other parts of the model would, seen whole, fit its template tightly
+  /// Per part: the other parts of the model that would, seen whole, fit its template tightly
   /// (kTightMisfit): the same marker set worn by several subjects, identical props. Each can
   /// stand where the part is looked for, so its search does not stop at the first whole
   /// placement.
-  std::vector<int> shape_twins;
+  std::vector<std::vector<int>> shape_twins;
   Provenance provenance;
 
   std::size_t marker_count() const { return markers.size(); }
