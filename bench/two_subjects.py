@@ -39,7 +39,8 @@ class TrcError(Exception):
 
 def read_trc(path):
     """The marker names, the rate, the units, and a list of frames (each a list of (x, y, z) or
-    None per marker). Only what a composition needs: the data rows must be whole."""
+    None per marker). Only what a composition needs: the data rows must be whole. A sample at
+    exactly (0, 0, 0) is a gap, as mocap's reader takes it (exporters write gaps so)."""
     with open(path, encoding="utf-8", errors="strict") as f:
         lines = f.read().splitlines()
     if len(lines) < 5:
@@ -71,7 +72,8 @@ def read_trc(path):
                 p = tuple(float(v) for v in xyz)
             except ValueError:
                 raise TrcError(f"{path}: line {number}: marker {names[m]}: {xyz!r}") from None
-            frame.append(p if all(math.isfinite(c) for c in p) else None)
+            gap = not all(math.isfinite(c) for c in p) or p == (0.0, 0.0, 0.0)
+            frame.append(None if gap else p)
         frames.append(frame)
     if not frames:
         raise TrcError(f"{path}: no frames")

@@ -178,9 +178,9 @@ std::vector<double> sorted_distances(const Part& part) {
 
 /// Whether part q, seen whole, would be a close whole placement of part p, the kind that ends
 /// p's search: its slots matched to p's (each to the one whose distances to the others are most
-/// alike), q's template fitted onto p's puts all markers but one within kTightMisfit of p's
-/// radius of their own. A mirror image does not fit (the fit is a rotation), unless the layout
-/// is symmetric enough to be its own mirror image.
+/// alike), q's template fitted onto p's puts every marker within p's radius of its own, and all
+/// but one within kTightMisfit of it. A mirror image does not fit (the fit is a rotation), unless
+/// the layout is symmetric enough to be its own mirror image.
 bool same_shape(const Part& p, const Part& q, const std::vector<double>& p_sorted,
                 const std::vector<double>& q_sorted) {
   const std::size_t n = p.size();
@@ -223,7 +223,9 @@ bool same_shape(const Part& p, const Part& q, const std::vector<double>& p_sorte
   const Pose pose = fit_rigid(from.data(), to.data(), n);
   int loose = 0;
   for (std::size_t s = 0; s < n; ++s) {
-    if (!(distance(pose.apply(from[s]), to[s]) <= kTightMisfit * p.radius[s])) ++loose;
+    const double misfit = distance(pose.apply(from[s]), to[s]) / p.radius[s];
+    if (!(misfit < 1)) return false;  // that marker would not be found: not whole
+    if (misfit > kTightMisfit) ++loose;
   }
   return loose <= 1;
 }
