@@ -240,6 +240,18 @@ class Chooser {
     }
     make_room(s_.slot_scores, s_.slot_base[parts]);
     s_.slot_scores.assign(s_.slot_base[parts], std::numeric_limits<double>::quiet_NaN());
+    // What build_touch() and the forward bound's rows may need, made room for every frame
+    // whether a search gets that far or not: a frame that first does must not allocate.
+    make_room(s_.point_parts_start, points + 1);
+    make_room(s_.point_mark, points);
+    make_room(s_.point_fill, points);
+    make_room(s_.point_parts, s_.slot_base[parts]);  // at most a (part, point) per slot
+    make_room(s_.touching, parts * parts);
+    make_room(s_.touch_start, parts + 1);
+    make_room(s_.touch, parts * parts);
+    make_room(s_.rows, (parts + 1) * parts);
+    make_room(s_.row_id, parts + 1);
+    make_room(s_.depth, parts);
   }
 
   /// The groups begin as the model's subjects and props (coarser than the parts that links
@@ -371,34 +383,121 @@ class Chooser {
     }
     best_score_ = -kInf;
     solve_start_ = nodes_;
+    const std::size_t n = s_.active.size();
+    s_.row_id.assign(n + 1, 0);  // node ids start at 1: no row is valid yet
+    make_room(s_.rows, (n + 1) * n);
+    s_.rows.resize((n + 1) * n);
+    s_.depth.assign(model_.parts.size(), -1);
+    for (std::size_t k = 0; k < n; ++k) s_.depth[uz(s_.active[k])] = static_cast<int>(k);
     dfs(0, 0.0);
   }
 
-  /// What the parts from depth k on can still add given the choices above them: each its best
-  /// candidate that keeps 3 points and breaks no link to a chosen part, less what it would lose
-  /// to them. Tighter than s_.bound[k], which counts every part's best whatever was chosen, and
-  /// dearer: used once a search has run long (kForwardAfter), where the static bound has let it
-  /// wander among choices that cannot all be made.
-  double forward_bound(std::size_t k) {
-    // Its work counts against the budget, a node per kForwardPartsPerNode parts weighed.
-    nodes_ += (s_.active.size() - k) / kForwardPartsPerNode;
-    double total = 0;
-    for (std::size_t d = k; d < s_.active.size(); ++d) {
-      const int part = s_.active[d];
-      const auto& sc = scores_[uz(part)];
-      const std::uint32_t* ranked = s_.by_score.data() + s_.by_score_base[uz(part)];
-      double most = 0;
-      for (std::size_t r = 0; r < sc.size(); ++r) {
-        const std::size_t i = ranked[r];
-        if (sc[i] <= most) break;  // the rest score no more
-        const double loss = shared_loss(part, static_cast<int>(i));
-        if (loss < 0) continue;
-        const double gain = sc[i] - loss - pair_cost(part, static_cast<int>(i));
-        if (std::isfinite(gain)) most = std::max(most, gain);
-      }
-      total += most;
+  bool forward() const { return nodes_ - solve_start_ > kForwardAfter; }
+
+  /// What part `part` can still add given the choices made: its best candidate that keeps 3
+  /// points and breaks no link to a chosen part, less what it would lose to them (0 if none).
+  double most_of(int part) const {
+    const auto& sc = scores_[uz(part)];
+    const std::uint32_t* ranked = s_.by_score.data() + s_.by_score_base[uz(part)];
+    double most = 0;
+    for (std::size_t r = 0; r < sc.size(); ++r) {
+      const std::size_t i = ranked[r];
+      if (sc[i] <= most) break;  // the rest score no more
+      const double loss = shared_loss(part, static_cast<int>(i));
+      if (loss < 0) continue;
+      const double gain = sc[i] - loss - pair_cost(part, static_cast<int>(i));
+      if (std::isfinite(gain)) most = std::max(most, gain);
     }
-    return total;
+    return most;
+  }
+
+  /// Row k of the forward bound (most_of() of every part at depth k and below, given the choices
+  /// above), made whole for the node `id` at depth k; its work counts against the budget.
+  void fill_row(std::size_t k, std::size_t id) {
+    const std::size_t n = s_.active.size();
+    double* row = s_.rows.data() + k * n;
+    for (std::size_t d = k; d < n; ++d) row[d] = most_of(s_.active[d]);
+    s_.row_id[k] = id;
+    nodes_ += (n - k) / kForwardPartsPerNode;
+  }
+
+  /// Row k + 1 from row k after `part` (at depth k) chose candidate `chosen` or none (-1): the
+  /// same but for the parts the choice can touch (linked to it, or with candidates on points its
+  /// candidates hold), for the child node dfs() visits next.
+  void next_row(std::size_t k, int part, int chosen) {
+    const std::size_t n = s_.active.size();
+    const double* row = s_.rows.data() + k * n;
+    double* next = s_.rows.data() + (k + 1) * n;
+    std::copy(row + k + 1, row + n, next + k + 1);
+    if (chosen >= 0) {
+      const auto p = uz(part);
+      for (int t = s_.touch_start[p]; t < s_.touch_start[p + 1]; ++t) {
+        const int q = s_.touch[uz(t)];
+        const int d = s_.depth[uz(q)];
+        if (d > static_cast<int>(k)) next[d] = most_of(q);
+      }
+      nodes_ += uz(s_.touch_start[p + 1] - s_.touch_start[p]) / kForwardPartsPerNode;
+    }
+    s_.row_id[k + 1] = nodes_ + 1;  // the id dfs() gives the next node
+  }
+
+  /// Per part, the parts a choice of it can change most_of() for: those linked to it and those
+  /// with a candidate on a point one of its candidates holds. Made once a frame, when a search
+  /// first uses the forward bound.
+  void build_touch() {
+    if (touch_built_) return;
+    touch_built_ = true;
+    const std::size_t parts = model_.parts.size(), points = s_.owner.size();
+    // Per point, the parts with a candidate on it, as lists (counted, then filled).
+    s_.point_parts_start.assign(points + 1, 0);
+    s_.point_mark.assign(points, -1);
+    for (std::size_t p = 0; p < parts; ++p) {
+      if (!sets_[p]) continue;
+      for (std::size_t i = 0; i < sets_[p]->size(); ++i) {
+        for (const int pt : (*sets_[p])[i].points) {
+          if (pt < 0 || s_.point_mark[uz(pt)] == static_cast<int>(p)) continue;
+          s_.point_mark[uz(pt)] = static_cast<int>(p);
+          ++s_.point_parts_start[uz(pt) + 1];
+        }
+      }
+    }
+    for (std::size_t pt = 0; pt < points; ++pt) {
+      s_.point_parts_start[pt + 1] += s_.point_parts_start[pt];
+    }
+    make_room(s_.point_parts, uz(s_.point_parts_start[points]));
+    s_.point_parts.resize(uz(s_.point_parts_start[points]));
+    s_.point_fill.assign(s_.point_parts_start.begin(), s_.point_parts_start.end() - 1);
+    s_.point_mark.assign(points, -1);
+    for (std::size_t p = 0; p < parts; ++p) {
+      if (!sets_[p]) continue;
+      for (std::size_t i = 0; i < sets_[p]->size(); ++i) {
+        for (const int pt : (*sets_[p])[i].points) {
+          if (pt < 0 || s_.point_mark[uz(pt)] == static_cast<int>(p)) continue;
+          s_.point_mark[uz(pt)] = static_cast<int>(p);
+          s_.point_parts[uz(s_.point_fill[uz(pt)]++)] = static_cast<int>(p);
+        }
+      }
+    }
+    s_.touching.assign(parts * parts, 0);
+    for (std::size_t pt = 0; pt < points; ++pt) {
+      for (int a = s_.point_parts_start[pt]; a < s_.point_parts_start[pt + 1]; ++a) {
+        for (int b = a + 1; b < s_.point_parts_start[pt + 1]; ++b) {
+          const auto x = uz(s_.point_parts[uz(a)]), y = uz(s_.point_parts[uz(b)]);
+          s_.touching[x * parts + y] = s_.touching[y * parts + x] = 1;
+        }
+      }
+    }
+    s_.touch_start.assign(parts + 1, 0);
+    s_.touch.clear();
+    for (std::size_t p = 0; p < parts; ++p) {
+      s_.touch_start[p] = static_cast<int>(s_.touch.size());
+      if (!sets_[p]) continue;
+      for (std::size_t q = 0; q < parts; ++q) {
+        if (q != p && sets_[q] && (s_.touching[p * parts + q] || model_.pair_linked[p * parts + q]))
+          s_.touch.push_back(static_cast<int>(q));
+      }
+    }
+    s_.touch_start[parts] = static_cast<int>(s_.touch.size());
   }
 
   /// Merges every two groups whose choices hold a common point, and marks the merged groups
@@ -430,15 +529,22 @@ class Chooser {
   bool budget_left() const { return nodes_ < limit_ || best_score_ == -kInf; }
 
   void dfs(std::size_t k, double score) {
-    ++nodes_;
+    const std::size_t id = ++nodes_;
     if (score + s_.bound[k] <= best_score_ + 1e-9) return;
     if (k == s_.active.size()) {
       best_score_ = score;
       for (const int p : s_.active) s_.best[uz(p)] = s_.chosen[uz(p)];
       return;
     }
-    if (nodes_ - solve_start_ > kForwardAfter && score + forward_bound(k) <= best_score_ + 1e-9) {
-      return;
+    // After kForwardAfter nodes, the bound from the choices above: row k of it is made by the
+    // parent for this node (next_row), or here in whole.
+    if (forward()) {
+      build_touch();
+      if (s_.row_id[k] != id) fill_row(k, id);
+      const double* row = s_.rows.data() + k * s_.active.size();
+      double ahead = 0;
+      for (std::size_t d = k; d < s_.active.size(); ++d) ahead += row[d];
+      if (score + ahead <= best_score_ + 1e-9) return;
     }
     const int part = s_.active[k];
     const CandidateSet& set = *sets_[uz(part)];
@@ -455,11 +561,15 @@ class Chooser {
       if (!std::isfinite(gain) || score + gain + s_.bound[k + 1] <= best_score_ + 1e-9) continue;
       claim(c, part);
       s_.chosen[uz(part)] = static_cast<int>(i);
+      if (s_.row_id[k] == id) next_row(k, part, static_cast<int>(i));
       dfs(k + 1, score + gain);
       s_.chosen[uz(part)] = -1;
       release(c, part);
     }
-    if (budget_left()) dfs(k + 1, score);
+    if (budget_left()) {
+      if (s_.row_id[k] == id) next_row(k, part, -1);
+      dfs(k + 1, score);
+    }
   }
 
   const Model& model_;
@@ -470,6 +580,7 @@ class Chooser {
   std::size_t nodes_ = 0;
   std::size_t limit_ = 0;        ///< the current group's search stops at this many nodes
   std::size_t solve_start_ = 0;  ///< nodes_ when the current group's search began
+  bool touch_built_ = false;     ///< build_touch() has run this frame
   /// Nodes of one group's search after which each node also checks forward_bound().
   static constexpr std::size_t kForwardAfter = 300;
   static constexpr std::size_t kForwardPartsPerNode = 2;

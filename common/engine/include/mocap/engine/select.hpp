@@ -26,20 +26,27 @@ struct SelectScratch {
   std::vector<std::vector<double>> scores;  ///< per part, per candidate
   std::vector<std::uint32_t> by_score;      ///< per part: its candidates, highest score first
   std::vector<std::size_t> by_score_base;   ///< per part: its offset into by_score
-  std::vector<int> pair_index;              ///< parts x parts: offset into pair_terms or -1
-  std::vector<int> linked, linked_start;    ///< per part: linked parts with candidates
-  std::vector<double> pair_terms;           ///< per linked part pair: candidates x candidates
-  std::vector<double> slot_scores;          ///< per part, candidate and slot: slot_score(), lazily
-  std::vector<std::size_t> slot_base;       ///< per part: its offset into slot_scores
-  std::vector<double> loose_cost;           ///< slots x points, for loose groups
-  std::vector<double> owner_fit;            ///< per point: misfit of the part that holds it
-  std::vector<Vec3> predicted;              ///< per marker: where the hint puts it this frame
-  std::vector<char> predictable;            ///< per marker: whether the hint predicts it
-  std::vector<int> label_of;                ///< per point: the marker the selection gave it, or -1
-  std::vector<double> margin;               ///< per point: score lost by its best other reading
-  std::vector<double> values;               ///< per part and candidate: its held value
-  std::vector<double> value_bounds;         ///< the same: what it is known not to exceed
-  std::vector<std::size_t> value_base;      ///< per part: its offset into values
+  std::vector<int> depth;                   ///< per part: its place in `active`, or -1
+  std::vector<double> rows;                 ///< per depth: the forward bound's row, by depth
+  std::vector<std::size_t> row_id;          ///< per depth: the node its row was made for
+  std::vector<int> point_parts, point_parts_start, point_fill;  ///< per point: parts on it
+  std::vector<int> point_mark;            ///< per point: scratch of build_touch()
+  std::vector<char> touching;             ///< parts x parts: candidates share a point
+  std::vector<int> touch, touch_start;    ///< per part: the parts its choice can change
+  std::vector<int> pair_index;            ///< parts x parts: offset into pair_terms or -1
+  std::vector<int> linked, linked_start;  ///< per part: linked parts with candidates
+  std::vector<double> pair_terms;         ///< per linked part pair: candidates x candidates
+  std::vector<double> slot_scores;        ///< per part, candidate and slot: slot_score(), lazily
+  std::vector<std::size_t> slot_base;     ///< per part: its offset into slot_scores
+  std::vector<double> loose_cost;         ///< slots x points, for loose groups
+  std::vector<double> owner_fit;          ///< per point: misfit of the part that holds it
+  std::vector<Vec3> predicted;            ///< per marker: where the hint puts it this frame
+  std::vector<char> predictable;          ///< per marker: whether the hint predicts it
+  std::vector<int> label_of;              ///< per point: the marker the selection gave it, or -1
+  std::vector<double> margin;             ///< per point: score lost by its best other reading
+  std::vector<double> values;             ///< per part and candidate: its held value
+  std::vector<double> value_bounds;       ///< the same: what it is known not to exceed
+  std::vector<std::size_t> value_base;    ///< per part: its offset into values
 };
 
 /// Chooses one candidate or none per part: no point used twice, every link distance between
