@@ -449,35 +449,28 @@ class Chooser {
     touch_built_ = true;
     const std::size_t parts = model_.parts.size(), points = s_.owner.size();
     // Per point, the parts with a candidate on it, as lists (counted, then filled).
-    s_.point_parts_start.assign(points + 1, 0);
-    s_.point_mark.assign(points, -1);
-    for (std::size_t p = 0; p < parts; ++p) {
-      if (!sets_[p]) continue;
-      for (std::size_t i = 0; i < sets_[p]->size(); ++i) {
-        for (const int pt : (*sets_[p])[i].points) {
-          if (pt < 0 || s_.point_mark[uz(pt)] == static_cast<int>(p)) continue;
-          s_.point_mark[uz(pt)] = static_cast<int>(p);
-          ++s_.point_parts_start[uz(pt) + 1];
+    auto each_part_on_point = [&](auto&& f) {  // every (part, point) once, parts in order
+      s_.point_mark.assign(points, -1);
+      for (std::size_t p = 0; p < parts; ++p) {
+        if (!sets_[p]) continue;
+        for (std::size_t i = 0; i < sets_[p]->size(); ++i) {
+          for (const int pt : (*sets_[p])[i].points) {
+            if (pt < 0 || s_.point_mark[uz(pt)] == static_cast<int>(p)) continue;
+            s_.point_mark[uz(pt)] = static_cast<int>(p);
+            f(static_cast<int>(p), uz(pt));
+          }
         }
       }
-    }
+    };
+    s_.point_parts_start.assign(points + 1, 0);
+    each_part_on_point([&](int, std::size_t pt) { ++s_.point_parts_start[pt + 1]; });
     for (std::size_t pt = 0; pt < points; ++pt) {
       s_.point_parts_start[pt + 1] += s_.point_parts_start[pt];
     }
     make_room(s_.point_parts, uz(s_.point_parts_start[points]));
     s_.point_parts.resize(uz(s_.point_parts_start[points]));
     s_.point_fill.assign(s_.point_parts_start.begin(), s_.point_parts_start.end() - 1);
-    s_.point_mark.assign(points, -1);
-    for (std::size_t p = 0; p < parts; ++p) {
-      if (!sets_[p]) continue;
-      for (std::size_t i = 0; i < sets_[p]->size(); ++i) {
-        for (const int pt : (*sets_[p])[i].points) {
-          if (pt < 0 || s_.point_mark[uz(pt)] == static_cast<int>(p)) continue;
-          s_.point_mark[uz(pt)] = static_cast<int>(p);
-          s_.point_parts[uz(s_.point_fill[uz(pt)]++)] = static_cast<int>(p);
-        }
-      }
-    }
+    each_part_on_point([&](int p, std::size_t pt) { s_.point_parts[uz(s_.point_fill[pt]++)] = p; });
     s_.touching.assign(parts * parts, 0);
     for (std::size_t pt = 0; pt < points; ++pt) {
       for (int a = s_.point_parts_start[pt]; a < s_.point_parts_start[pt + 1]; ++a) {
