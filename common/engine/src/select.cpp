@@ -112,6 +112,18 @@ void make_room(std::vector<T>& v, std::size_t n) {
   if (v.capacity() < n) v.reserve(2 * n);
 }
 
+/// Sorts [first, last) by `before`, keeping the order of equals, in place: std::stable_sort
+/// would allocate a buffer every frame, and the ranges sorted here are a few dozen long.
+template <typename T, typename Before>
+void stable_insertion_sort(T* first, T* last, Before before) {
+  for (T* k = first; k != last; ++k) {
+    const T value = *k;
+    T* at = k;
+    for (; at != first && before(value, *(at - 1)); --at) *at = *(at - 1);
+    *at = value;
+  }
+}
+
 // Marks a pair term not yet computed (terms are >= 0 or +inf).
 constexpr double kNotComputed = -1.0;
 
@@ -185,18 +197,11 @@ class Chooser {
       if (sets_[p] && !sets_[p]->empty() && model_.parts[p].rigid())
         s_.order.push_back(static_cast<int>(p));
     }
-    // A stable insertion sort: std::stable_sort would allocate a buffer every frame.
-    auto before = [&](int a, int b) {
+    stable_insertion_sort(s_.order.data(), s_.order.data() + s_.order.size(), [&](int a, int b) {
       const std::size_t na = model_.parts[uz(a)].size(), nb = model_.parts[uz(b)].size();
       if (na != nb) return na > nb;
       return sets_[uz(a)]->size() < sets_[uz(b)]->size();
-    };
-    for (std::size_t k = 1; k < s_.order.size(); ++k) {
-      const int part = s_.order[k];
-      std::size_t at = k;
-      for (; at > 0 && before(part, s_.order[at - 1]); --at) s_.order[at] = s_.order[at - 1];
-      s_.order[at] = part;
-    }
+    });
   }
 
   /// Each part's candidates by score with the hint, highest first (equal scores in set order):
@@ -216,13 +221,9 @@ class Chooser {
       std::uint32_t* rank = s_.by_score.data() + s_.by_score_base[p];
       const std::size_t n = s_.by_score_base[p + 1] - s_.by_score_base[p];
       const auto& sc = scores_[p];
-      // An insertion sort: a part has at most max_candidates, and nothing is allocated.
-      for (std::size_t k = 0; k < n; ++k) {
-        const auto i = static_cast<std::uint32_t>(k);
-        std::size_t at = k;
-        for (; at > 0 && sc[i] > sc[rank[at - 1]]; --at) rank[at] = rank[at - 1];
-        rank[at] = i;
-      }
+      for (std::size_t k = 0; k < n; ++k) rank[k] = static_cast<std::uint32_t>(k);
+      stable_insertion_sort(rank, rank + n,
+                            [&](std::uint32_t a, std::uint32_t b) { return sc[a] > sc[b]; });
     }
   }
 
@@ -384,9 +385,8 @@ class Chooser {
     best_score_ = -kInf;
     solve_start_ = nodes_;
     const std::size_t n = s_.active.size();
-    s_.row_id.assign(n + 1, 0);  // node ids start at 1: no row is valid yet
-    make_room(s_.rows, (n + 1) * n);
-    s_.rows.resize((n + 1) * n);
+    s_.row_id.assign(n + 1, 0);   // node ids start at 1: no row is valid yet
+    s_.rows.resize((n + 1) * n);  // room made in reset_state()
     s_.depth.assign(model_.parts.size(), -1);
     for (std::size_t k = 0; k < n; ++k) s_.depth[uz(s_.active[k])] = static_cast<int>(k);
     dfs(0, 0.0);
@@ -467,8 +467,7 @@ class Chooser {
     for (std::size_t pt = 0; pt < points; ++pt) {
       s_.point_parts_start[pt + 1] += s_.point_parts_start[pt];
     }
-    make_room(s_.point_parts, uz(s_.point_parts_start[points]));
-    s_.point_parts.resize(uz(s_.point_parts_start[points]));
+    s_.point_parts.resize(uz(s_.point_parts_start[points]));  // room made in reset_state()
     s_.point_fill.assign(s_.point_parts_start.begin(), s_.point_parts_start.end() - 1);
     each_part_on_point([&](int p, std::size_t pt) { s_.point_parts[uz(s_.point_fill[pt]++)] = p; });
     s_.touching.assign(parts * parts, 0);
@@ -574,7 +573,8 @@ class Chooser {
   std::size_t limit_ = 0;        ///< the current group's search stops at this many nodes
   std::size_t solve_start_ = 0;  ///< nodes_ when the current group's search began
   bool touch_built_ = false;     ///< build_touch() has run this frame
-  /// Nodes of one group's search after which each node also checks forward_bound().
+  /// Nodes of one group's search after which each node is also held to the forward bound
+  /// (fill_row, next_row); a node for every kForwardPartsPerNode parts that bound weighs.
   static constexpr std::size_t kForwardAfter = 300;
   static constexpr std::size_t kForwardPartsPerNode = 2;
   static constexpr double kInf = std::numeric_limits<double>::infinity();
