@@ -225,8 +225,11 @@ def main():
     for kind, seed in runs:
         perturb = [] if seed is None else args.perturb.split() + ["--seed", str(seed)]
         first = os.path.join(args.out, "first.jsonl")
+        # The first frame alone: the perturbation is one stream from the seed, frame by frame,
+        # so that frame is perturbed and labeled as in the whole run.
+        one = f"{args.calibrate_frames}:{args.calibrate_frames}"
         subprocess.run([args.mocap, "label", "--model", model_path, "--input", trial_path,
-                        "--frames", frames, "-o", first] + perturb,
+                        "--frames", one, "-o", first] + perturb,
                        check=True, stdout=subprocess.DEVNULL)
         flipped = first_frame_renamed(first, two_names, composed[args.calibrate_frames])
         cmd = [args.mocap, "eval", "--model", model_path, "--trial",
