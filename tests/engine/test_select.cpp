@@ -297,3 +297,132 @@ TEST_CASE("every label says what placed it, and estimates from old hints become 
     }
   }
 }
+
+namespace {
+
+/// Two bodies that wear one marker set, "X:" and "Y:" (parts x_a ... y_c): a chain of three
+/// rigid parts a - b - c, each linked to the next, bending at two hinges. Y is 1500 mm away
+/// and moves on its own.
+struct Chains {
+  Model model;
+  Trial trial;
+};
+
+Chains two_chains() {
+  const Vec3 shapes[3][4] = {{{0, 0, 0}, {110, 15, 0}, {35, 85, 10}, {60, 30, -140}},
+                             {{0, 20, 30}, {95, -25, 10}, {25, 65, 75}, {55, 0, 150}},
+                             {{0, 0, 0}, {70, 40, 5}, {-30, 55, 40}, {20, -10, 95}}};
+  const Vec3 hinge_ab{60, 30, -160}, hinge_bc{55, 0, 170};
+  const char* names = "abc";
+  Chains out;
+  PartsSpec spec;
+  for (const std::string who : {"X", "Y"}) {
+    auto marker = [&](int part, int k) { return who + ":" + names[part] + std::to_string(k); };
+    for (int p = 0; p < 3; ++p) {
+      PartSpec part;
+      part.name = std::string(1, static_cast<char>(std::tolower(who[0]))) + "_" + names[p];
+      for (int k = 1; k <= 4; ++k) {
+        part.markers.push_back(marker(p, k));
+        out.trial.labels.push_back(marker(p, k));
+      }
+      if (p > 0) part.links.push_back(marker(p - 1, 4));
+      if (p < 2) part.links.push_back(marker(p + 1, 1));
+      spec.parts.push_back(part);
+    }
+  }
+  out.trial.rate_hz = 100;
+  std::mt19937 rng_x(1), rng_y(2);
+  std::uniform_real_distribution<double> angle(-0.5, 0.5);
+  auto bend = [](double a) {
+    Mat3 r;
+    r.m = {1, 0, 0, 0, std::cos(a), -std::sin(a), 0, std::sin(a), std::cos(a)};
+    return r;
+  };
+  for (std::size_t f = 0; f < 200; ++f) {
+    for (std::mt19937* rng : {&rng_x, &rng_y}) {
+      const Pose a = toy::random_pose(*rng);
+      const Mat3 ab = bend(angle(*rng)), bc = bend(angle(*rng));
+      const Vec3 shift = rng == &rng_y ? Vec3{1500, 0, 0} : Vec3{0, 0, 0};
+      for (const Vec3& s : shapes[0]) out.trial.samples.push_back(a.apply(s) + shift);
+      for (const Vec3& s : shapes[1])
+        out.trial.samples.push_back(a.apply(hinge_ab + ab * s) + shift);
+      for (const Vec3& s : shapes[2])
+        out.trial.samples.push_back(a.apply(hinge_ab + ab * (hinge_bc + bc * s)) + shift);
+    }
+  }
+  out.model = calibrate(spec, {{"chains", out.trial}});
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("two subjects of one marker set: pieces seen apart are named only where the past says") {
+  const Chains chains = two_chains();
+  const Model& model = chains.model;
+  for (const char* name : {"x_a", "x_b", "x_c"}) {
+    const auto& copies = model.subject_twins[static_cast<std::size_t>(model.find_part(name))];
+    REQUIRE(copies.size() == 1);
+    CHECK(model.parts[static_cast<std::size_t>(copies[0])].name == std::string("y_") + (name + 2));
+  }
+  // The last frame with both b parts hidden, and one marker of X's c: each body is seen as two
+  // pieces, a and c, that no link joins.
+  const std::size_t f = 199;
+  std::vector<Vec3> points;
+  std::vector<int> truth;
+  for (std::size_t m = 0; m < model.marker_count(); ++m) {
+    const std::string& label = model.markers[m];
+    if (label[2] == 'b' || label == "X:c2") continue;
+    points.push_back(chains.trial.at(f, m));
+    truth.push_back(static_cast<int>(m));
+  }
+  // Which body each labeled marker sits on (0 X, 1 Y), -1 if not labeled.
+  auto body_of = [&](const Labeling& l, const std::string& label) {
+    const int p = l.markers[static_cast<std::size_t>(model.find_marker(label))].point;
+    return p < 0 ? -1
+           : model.markers[static_cast<std::size_t>(truth[static_cast<std::size_t>(p)])][0] == 'X'
+               ? 0
+               : 1;
+  };
+  SUBCASE("with no past, the heavier pieces name the bodies and the others are left unlabeled") {
+    Labeler labeler(model);
+    const Labeling& l = labeler.label(points);
+    // Either naming of the two bodies is right, but one naming for both a parts.
+    const int x = body_of(l, "X:a1");
+    REQUIRE(x >= 0);
+    for (int k = 1; k <= 4; ++k) {
+      CHECK(body_of(l, "X:a" + std::to_string(k)) == x);
+      CHECK(body_of(l, "Y:a" + std::to_string(k)) == 1 - x);
+    }
+    for (const std::string who : {"X:c", "Y:c"}) {
+      for (int k = 1; k <= 4; ++k) {
+        const MarkerLabel& m =
+            l.markers[static_cast<std::size_t>(model.find_marker(who + std::to_string(k)))];
+        CHECK(m.status == MarkerStatus::missing);
+        CHECK(m.source == MarkerSource::ambiguous);
+      }
+    }
+    CHECK(!l.parts[static_cast<std::size_t>(model.find_part("x_c"))].found);
+    CHECK(!l.parts[static_cast<std::size_t>(model.find_part("y_c"))].found);
+    CHECK(l.unlabeled.size() == 7);  // the c markers seen
+  }
+  SUBCASE("after a frame that saw each body whole, every piece keeps its body's name") {
+    // The same poses a frame earlier, 4 mm away: the past predicts every marker.
+    Labeler labeler(model);
+    std::vector<Vec3> whole;
+    for (std::size_t m = 0; m < model.marker_count(); ++m)
+      whole.push_back(chains.trial.at(f, m) - Vec3{4, 0, 0});
+    labeler.label(whole);
+    const Labeling& l = labeler.label(points);
+    for (const std::string who : {"X:", "Y:"}) {
+      const int body = who == "X:" ? 0 : 1;
+      for (const char part : {'a', 'c'}) {
+        for (int k = 1; k <= 4; ++k) {
+          const std::string label = who + part + std::to_string(k);
+          if (label == "X:c2") continue;
+          CAPTURE(label);
+          CHECK(body_of(l, label) == body);
+        }
+      }
+    }
+  }
+}

@@ -251,6 +251,66 @@ std::vector<std::vector<int>> find_shape_twins(const std::vector<Part>& parts) {
   return twins;
 }
 
+/// Per part, its copies on the other groups (see Model::subject_twins): the parts there that
+/// share its shape, either way round, and of those in one group the ones whose linked parts
+/// share the shapes of its own linked parts most often (a left thigh may have the shape of a
+/// right one too, but only the left one links to a left shank).
+std::vector<std::vector<int>> find_subject_twins(const std::vector<std::vector<int>>& twins,
+                                                 const std::vector<int>& group,
+                                                 const std::vector<char>& linked) {
+  const std::size_t n = twins.size();
+  std::vector<std::vector<int>> across(n);
+  auto add = [&](std::size_t a, std::size_t b) {
+    auto& list = across[a];
+    if (std::find(list.begin(), list.end(), static_cast<int>(b)) == list.end())
+      list.push_back(static_cast<int>(b));
+  };
+  for (std::size_t p = 0; p < n; ++p) {
+    for (const int q : twins[p]) {
+      const auto u = static_cast<std::size_t>(q);
+      if (group[u] == group[p]) continue;
+      add(p, u);
+      add(u, p);
+    }
+  }
+  // How many parts linked to p have a twin linked to q.
+  auto agree = [&](std::size_t p, std::size_t q) {
+    int count = 0;
+    for (std::size_t r = 0; r < n; ++r) {
+      if (r == p || !linked[p * n + r]) continue;
+      for (const int t : across[r]) {
+        const auto u = static_cast<std::size_t>(t);
+        if (u != q && linked[q * n + u]) {
+          ++count;
+          break;
+        }
+      }
+    }
+    return count;
+  };
+  std::vector<std::vector<int>> copies(n);
+  for (std::size_t p = 0; p < n; ++p) {
+    for (const int q : across[p]) {
+      const auto u = static_cast<std::size_t>(q);
+      const int mine = agree(p, u);
+      bool best = true;
+      for (const int other : across[p]) {
+        const auto v = static_cast<std::size_t>(other);
+        if (v != u && group[v] == group[u] && agree(p, v) > mine) best = false;
+      }
+      if (best) {
+        copies[p].push_back(q);
+        copies[u].push_back(static_cast<int>(p));
+      }
+    }
+  }
+  for (auto& list : copies) {
+    std::sort(list.begin(), list.end());
+    list.erase(std::unique(list.begin(), list.end()), list.end());
+  }
+  return copies;
+}
+
 }  // namespace
 
 void touch_shapes(Part& part) {
@@ -315,6 +375,7 @@ void Model::index() {
       }
     }
   }
+  subject_twins = find_subject_twins(shape_twins, part_group, pair_linked);
 }
 
 }  // namespace mocap

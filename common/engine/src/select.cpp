@@ -124,6 +124,19 @@ void stable_insertion_sort(T* first, T* last, Before before) {
   }
 }
 
+/// The root of p in a union-find forest of `parent`s, halving the path on the way.
+int uf_root(std::vector<int>& parent, int p) {
+  while (parent[uz(p)] != p) p = parent[uz(p)] = parent[uz(parent[uz(p)])];
+  return p;
+}
+
+/// Joins the trees of a and b under the lower of their roots.
+void uf_join(std::vector<int>& parent, int a, int b) {
+  a = uf_root(parent, a);
+  b = uf_root(parent, b);
+  if (a != b) parent[uz(std::max(a, b))] = std::min(a, b);
+}
+
 // Marks a pair term not yet computed (terms are >= 0 or +inf).
 constexpr double kNotComputed = -1.0;
 
@@ -365,15 +378,8 @@ class Chooser {
     return cost;
   }
 
-  int root(int p) {
-    while (s_.group[uz(p)] != p) p = s_.group[uz(p)] = s_.group[uz(s_.group[uz(p)])];
-    return p;
-  }
-  void join(int a, int b) {
-    a = root(a);
-    b = root(b);
-    if (a != b) s_.group[uz(std::max(a, b))] = std::min(a, b);
-  }
+  int root(int p) { return uf_root(s_.group, p); }
+  void join(int a, int b) { uf_join(s_.group, a, b); }
 
   /// Branch and bound over the parts in s_.active; their best choice goes to s_.best.
   void solve_active() {
@@ -1386,6 +1392,183 @@ void assess_labels(const Model& model, const Cloud& cloud,
   }
 }
 
+/// Whether a label shows where its marker is this frame: observed, or estimated from its own
+/// part's fit on seen points.
+bool placed_by_frame(const MarkerLabel& l) {
+  return l.status == MarkerStatus::observed ||
+         (l.status == MarkerStatus::estimated && l.source == MarkerSource::fit);
+}
+
+// Bits of SelectScratch::Twins::flags and class_flags.
+constexpr char kPlaced = 1;     // part: a marker placed by the frame
+constexpr char kAnchored = 2;   // part, piece, class: a marker found where the past predicts it
+constexpr char kHasCopy = 4;    // piece, class: holds a part with a copy on the pair's other
+constexpr char kUndecided = 8;  // piece: its naming is decided neither by the frame nor the past
+
+/// Leaves unlabeled the parts of subjects that wear the same markers (Model::subject_twins)
+/// whose naming neither this frame nor the previous one decides.
+///
+/// The links seen this frame (both markers of a link range placed, inside the range) join the
+/// placed parts into pieces; a piece lies within one subject. Of two subjects whose parts have
+/// copies on each other, a set of pieces can take the other subject's names (each part its
+/// copy's, and the pieces holding those copies the first names) without changing a link or a
+/// shape: the frame scores both namings alike. The least such set around a piece is its class,
+/// the pieces joined through a placed part and its one placed copy on the other subject. A
+/// class is decided when one of its markers was found where the previous frame predicts it.
+/// When no class of the two subjects is, the class with the most observed markers names the two
+/// subjects (either naming is right for it) and decides itself. The other classes that hold a
+/// part with a copy on the other subject are left unlabeled
+/// (source ambiguous, no withheld place, so the next frame predicts nothing from them): a shank
+/// and foot seen without their thigh and with no past, say, stay unlabeled until a link joins
+/// them to their subject.
+void withhold_undecided_twins(const Model& model, bool hint, SelectScratch& s, Labeling& out) {
+  const std::size_t n = model.parts.size();
+  if (model.subject_twins.size() != n || model.part_group.size() != n) return;
+  std::size_t copies = 0;
+  for (const auto& twins : model.subject_twins) copies += twins.size();
+  if (copies == 0) return;
+  SelectScratch::Twins& t = s.twins;
+  t.piece.resize(n);
+  t.klass.resize(n);
+  t.weight.assign(n, 0);
+  t.flags.assign(n, 0);
+  t.class_weight.resize(n);
+  t.class_flags.resize(n);
+  t.group_start.assign(n + 1, 0);
+  t.group_parts.resize(n);
+  make_room(t.pairs, copies);
+  t.pairs.clear();
+  for (std::size_t p = 0; p < n; ++p) {
+    t.piece[p] = static_cast<int>(p);
+    const Part& part = model.parts[p];
+    for (std::size_t slot = 0; slot < part.size(); ++slot) {
+      const auto m = uz(part.markers[slot]);
+      const MarkerLabel& l = out.markers[m];
+      if (!placed_by_frame(l)) continue;
+      t.flags[p] |= kPlaced;
+      if (l.status != MarkerStatus::observed) continue;
+      ++t.weight[p];
+      const double reach = slot < part.radius.size() ? part.radius[slot] : kHintReachMm;
+      if (hint && s.predictable[m] && distance(l.position, s.predicted[m]) < reach)
+        t.flags[p] |= kAnchored;
+    }
+  }
+  for (const LinkRange& r : model.link_ranges) {
+    const MarkerLabel& a = out.markers[uz(r.a)];
+    const MarkerLabel& b = out.markers[uz(r.b)];
+    if (!placed_by_frame(a) || !placed_by_frame(b)) continue;
+    const double d = distance(a.position, b.position);
+    if (d >= r.min_mm && d <= r.max_mm)
+      uf_join(t.piece, model.marker_part[uz(r.a)], model.marker_part[uz(r.b)]);
+  }
+  // Per piece (at its root): its weight, and whether it is anchored.
+  for (std::size_t p = 0; p < n; ++p) {
+    if (!(t.flags[p] & kPlaced)) continue;
+    const auto r = uz(uf_root(t.piece, static_cast<int>(p)));
+    if (r == p) continue;
+    t.weight[r] += t.weight[p];
+    t.flags[r] |= static_cast<char>(t.flags[p] & kAnchored);
+  }
+  for (std::size_t p = 0; p < n; ++p) {
+    if (!(t.flags[p] & kPlaced)) continue;
+    const int g = model.part_group[p];
+    for (const int q : model.subject_twins[p]) {
+      const int h = model.part_group[uz(q)];
+      t.pairs.push_back({std::min(g, h), std::max(g, h)});
+    }
+  }
+  if (t.pairs.empty()) return;
+  std::sort(t.pairs.begin(), t.pairs.end());
+  t.pairs.erase(std::unique(t.pairs.begin(), t.pairs.end()), t.pairs.end());
+  // The placed parts of each group, by group root.
+  for (std::size_t p = 0; p < n; ++p) {
+    if (t.flags[p] & kPlaced) ++t.group_start[uz(model.part_group[p]) + 1];
+  }
+  for (std::size_t g = 0; g < n; ++g) t.group_start[g + 1] += t.group_start[g];
+  for (std::size_t p = 0; p < n; ++p) {
+    if (t.flags[p] & kPlaced)
+      t.group_parts[uz(t.group_start[uz(model.part_group[p])]++)] = static_cast<int>(p);
+  }
+  for (std::size_t g = n; g > 0; --g) t.group_start[g] = t.group_start[g - 1];
+  t.group_start[0] = 0;
+  for (const auto& [g, h] : t.pairs) {
+    const int* const parts = t.group_parts.data();
+    const int* const ends[2][2] = {
+        {parts + t.group_start[uz(g)], parts + t.group_start[uz(g) + 1]},
+        {parts + t.group_start[uz(h)], parts + t.group_start[uz(h) + 1]}};
+    // Visits each piece of the two groups once, at its root (a placed part of the same group).
+    auto each_piece = [&](auto&& visit) {
+      for (const auto& range : ends) {
+        for (const int* p = range[0]; p != range[1]; ++p) {
+          if (uf_root(t.piece, *p) == *p) visit(*p);
+        }
+      }
+    };
+    each_piece([&](int piece) {
+      t.klass[uz(piece)] = piece;
+      t.class_weight[uz(piece)] = 0;
+      t.class_flags[uz(piece)] = 0;
+    });
+    // Joined only through a part's one copy on the other subject: a part with two (a left
+    // forearm with the shape of both forearms there) can be renamed either way, and a class
+    // decided through one of them says nothing of the other.
+    for (const auto& range : ends) {
+      for (const int* p = range[0]; p != range[1]; ++p) {
+        const int other = model.part_group[uz(*p)] == g ? h : g;
+        int copy = -1, count = 0;
+        for (const int q : model.subject_twins[uz(*p)]) {
+          if (model.part_group[uz(q)] != other) continue;
+          copy = q;
+          ++count;
+        }
+        if (count == 0) continue;
+        const int piece = uf_root(t.piece, *p);
+        t.class_flags[uz(piece)] |= kHasCopy;  // this piece's still, gathered per class below
+        if (count == 1 && (t.flags[uz(copy)] & kPlaced))
+          uf_join(t.klass, piece, uf_root(t.piece, copy));
+      }
+    }
+    each_piece([&](int piece) {
+      const auto c = uz(uf_root(t.klass, piece));
+      t.class_weight[c] += t.weight[uz(piece)];
+      t.class_flags[c] |=
+          static_cast<char>((t.flags[uz(piece)] & kAnchored) | t.class_flags[uz(piece)]);
+    });
+    // With no class decided by the past, the heaviest names the two subjects.
+    int reference = -1;
+    bool anchored = false;
+    each_piece([&](int piece) {
+      const auto c = uf_root(t.klass, piece);
+      const char f = t.class_flags[uz(c)];
+      if (!(f & kHasCopy)) return;
+      anchored = anchored || (f & kAnchored);
+      if (reference < 0 || t.class_weight[uz(c)] > t.class_weight[uz(reference)] ||
+          (t.class_weight[uz(c)] == t.class_weight[uz(reference)] && c < reference))
+        reference = c;
+    });
+    if (anchored) reference = -1;
+    each_piece([&](int piece) {
+      const auto c = uf_root(t.klass, piece);
+      const char f = t.class_flags[uz(c)];
+      if ((f & kHasCopy) && !(f & kAnchored) && c != reference) t.flags[uz(piece)] |= kUndecided;
+    });
+  }
+  for (std::size_t p = 0; p < n; ++p) {
+    if (!(t.flags[p] & kPlaced) ||
+        !(t.flags[uz(uf_root(t.piece, static_cast<int>(p)))] & kUndecided))
+      continue;
+    for (const int m : model.parts[p].markers) {
+      MarkerLabel& l = out.markers[uz(m)];
+      if (l.status == MarkerStatus::observed && l.point >= 0 &&
+          s.owner[uz(l.point)] == static_cast<int>(p))
+        s.owner[uz(l.point)] = -1;
+      l = MarkerLabel{};
+      l.source = MarkerSource::ambiguous;
+    }
+    out.parts[p] = PartPlacement{};
+  }
+}
+
 /// The points no part holds, and each labeled marker's movement since the previous frame.
 void finish_labeling(const Cloud& cloud, const Labeling* previous, const SelectScratch& s,
                      Labeling& out) {
@@ -1423,6 +1606,7 @@ void select(const Model& model, const Cloud& cloud, const std::vector<const Cand
   place_unchosen(model, cloud, hint ? previous : nullptr, scratch, out);
   refine_permutations(model, sets, scratch, out);
   assess_labels(model, cloud, sets, scratch, out);
+  withhold_undecided_twins(model, hint, scratch, out);
   finish_labeling(cloud, previous, scratch, out);
 }
 

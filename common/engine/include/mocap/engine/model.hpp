@@ -117,6 +117,11 @@ struct Model {
   /// stand where the part is looked for, so its search does not stop at the first whole
   /// placement.
   std::vector<std::vector<int>> shape_twins;
+  /// Per part: the parts of other subjects or props that share its shape (shape_twins, either
+  /// way round). Seen apart from the rest of their subjects, a part and such a twin look the
+  /// same to a frame, and only the past tells them apart: select() leaves them unlabeled when
+  /// nothing does. Empty for a model of one subject.
+  std::vector<std::vector<int>> subject_twins;
   Provenance provenance;
 
   std::size_t marker_count() const { return markers.size(); }

@@ -1,6 +1,7 @@
 #pragma once
 
 #include <cstdint>
+#include <utility>
 #include <vector>
 
 #include "mocap/engine/labeling.hpp"
@@ -47,6 +48,17 @@ struct SelectScratch {
   std::vector<double> values;             ///< per part and candidate: its held value
   std::vector<double> value_bounds;       ///< the same: what it is known not to exceed
   std::vector<std::size_t> value_base;    ///< per part: its offset into values
+  /// The test of subjects that wear the same markers (withhold_undecided_twins in select.cpp).
+  struct Twins {
+    std::vector<int> piece;         ///< per part: union-find parent over the links seen
+    std::vector<int> klass;         ///< per piece: union-find parent over part-and-copy joins
+    std::vector<int> weight;        ///< per part, then per piece root: its observed markers
+    std::vector<char> flags;        ///< per part, then per piece root: what is known of it
+    std::vector<int> class_weight;  ///< per class root: its observed markers
+    std::vector<char> class_flags;  ///< per class root: what is known of it
+    std::vector<int> group_start, group_parts;  ///< the placed parts of each group, in order
+    std::vector<std::pair<int, int>> pairs;     ///< groups that are copies, lower first
+  } twins;
 };
 
 /// Chooses one candidate or none per part: no point used twice, every link distance between
@@ -55,7 +67,9 @@ struct SelectScratch {
 /// joins (several subjects, props) are chosen for separately, and together only where their
 /// choices hold the same points. Then places loose groups through their links, keeps parts seen
 /// on fewer than 3 markers near last frame's pose when a previous labeling is given, estimates
-/// unseen markers, and fills `out`.
+/// unseen markers, and fills `out`. Where subjects wear the same markers (Model::subject_twins),
+/// the parts whose naming neither the frame's links nor the previous frame decide are left
+/// unlabeled, flagged ambiguous.
 /// `sets` is indexed by part; a part with no set (nullptr) is treated as not found.
 void select(const Model& model, const Cloud& cloud, const std::vector<const CandidateSet*>& sets,
             const Labeling* previous, Labeling& out, SelectScratch& scratch,
