@@ -23,6 +23,19 @@ the identities are kept, frame after frame, which is all continuity can do.
   bench/two_subjects.py --mocap build/bin/mocap --out /tmp/two \\
       --static data/hamner_static.trc --trial data/hamner_running.trc \\
       --parts models/hamner41.parts.json --seeds 7,99,1234
+
+With --other-trial, the second subject is another recording with its own marker set and parts
+file (--other-parts), resampled to its own rate or --rate by `mocap convert`, its mean place put
+--offset-mm from the first subject's along the floor. The first subject's calibration is then as
+the README's: its static trial and its first --calibrate-frames frames alone (the other subject
+absent); the composed trial starts at the first subject's frame --calibrate-frames, and the other
+subject's calibration is the composed trial's first --other-calibrate-frames frames, as the
+README's for that recording. The subjects differ in shape, so nothing needs renaming.
+
+  bench/two_subjects.py --mocap build/bin/mocap --out /tmp/pair \\
+      --static data/hamner_static.trc --trial data/hamner_running.trc \\
+      --parts models/hamner41.parts.json --other-trial data/qualisys_fullbody.c3d \\
+      --other-parts models/qualisys55.parts.json --seeds 7,99,1234
 """
 
 import argparse
@@ -148,17 +161,128 @@ def horizontal_axis(frames):
     return min(flat, key=lambda k: hi[k] - lo[k])
 
 
-def doubled_parts(parts):
-    out = {"description": "Two copies of: " + parts.get("description", ""), "parts": []}
-    for prefix, label in (("a_", "A:"), ("b_", "B:")):
-        for p in parts["parts"]:
-            q = dict(p)
-            q["name"] = prefix + p["name"]
-            q["markers"] = [label + m for m in p["markers"]]
-            if "links" in p:
-                q["links"] = [label + m for m in p["links"]]
-            out["parts"].append(q)
+def mean_point(frames):
+    total, count = [0.0, 0.0, 0.0], 0
+    for frame in frames:
+        for p in frame:
+            if p is not None:
+                count += 1
+                for k in range(3):
+                    total[k] += p[k]
+    return [t / max(count, 1) for t in total]
+
+
+def prefixed_parts(parts, prefix, label):
+    out = []
+    for p in parts["parts"]:
+        q = dict(p)
+        q["name"] = prefix + p["name"]
+        q["markers"] = [label + m for m in p["markers"]]
+        if "links" in p:
+            q["links"] = [label + m for m in p["links"]]
+        out.append(q)
     return out
+
+
+def convert(mocap, path, out, rate=None, frames=None):
+    """`mocap convert` of a TRC or C3D file to TRC, read back."""
+    cmd = [mocap, "convert", "--input", path, "-o", out]
+    if rate is not None:
+        cmd += ["--rate", f"{rate:g}"]
+    if frames is not None:
+        cmd += ["--frames", frames]
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+    return read_trc(out)
+
+
+def run_other(args):
+    """Two subjects of different marker sets (see the module's text)."""
+    os.makedirs(args.out, exist_ok=True)
+    o_names, o_rate, o_units, other = convert(
+        args.mocap, args.other_trial, os.path.join(args.out, "other.trc"), args.rate)
+    a_names, a_rate, a_units, a_first = read_trc(args.trial)
+    s_names, s_rate, s_units, static = read_trc(args.static)
+    if o_units != "mm" or a_units != "mm" or s_units != "mm":
+        raise TrcError("the composed trials need millimetres (mocap convert writes them)")
+    _, _, _, a_rest = convert(args.mocap, args.trial, os.path.join(args.out, "first_rest.trc"),
+                              o_rate, f"{args.calibrate_frames}:")
+    frames = min(len(a_rest), len(other))
+    if frames <= args.other_calibrate_frames:
+        raise TrcError(f"{frames} composed frames, too few for {args.other_calibrate_frames} "
+                       "calibration frames")
+    a_rest, other = a_rest[:frames], other[:frames]
+    axis = horizontal_axis(a_first)
+    target = mean_point(a_rest)
+    target[axis] += args.offset_mm
+    here = mean_point(other)
+    offset = [target[k] - here[k] for k in range(3)]
+    names = ["A:" + n for n in a_names] + ["B:" + n for n in o_names]
+    composed = compose(a_rest, other, offset)
+    nearest = min(math.dist(mean_point([f[:len(a_names)]]), mean_point([f[len(a_names):]]))
+                  for f in composed)
+    absent = [None] * len(o_names)
+    trial_path = os.path.join(args.out, "pair_trial.trc")
+    alone_path = os.path.join(args.out, "pair_first_alone.trc")
+    static_path = os.path.join(args.out, "pair_static.trc")
+    parts_path = os.path.join(args.out, "pair.parts.json")
+    model_path = os.path.join(args.out, "pair.model.json")
+    write_trc(trial_path, names, o_rate, "mm", composed)
+    write_trc(alone_path, names, a_rate, "mm",
+              [f + absent for f in a_first[:args.calibrate_frames]])
+    write_trc(static_path, ["A:" + n for n in s_names] + ["B:" + n for n in o_names], s_rate, "mm",
+              [f + absent for f in static])
+    with open(args.parts, encoding="utf-8") as f:
+        a_parts = json.load(f)
+    with open(args.other_parts, encoding="utf-8") as f:
+        o_parts = json.load(f)
+    with open(parts_path, "w", encoding="utf-8") as f:
+        json.dump({"description": "Two subjects: " + a_parts.get("description", "") + " / " +
+                   o_parts.get("description", ""),
+                   "parts": prefixed_parts(a_parts, "a_", "A:") +
+                   prefixed_parts(o_parts, "b_", "B:")}, f, indent=1)
+    last = args.other_calibrate_frames - 1
+    subprocess.run([args.mocap, "calibrate", "--trial", static_path, "--trial", alone_path,
+                    "--trial", f"{trial_path}@0:{last}", "--parts", parts_path, "-o", model_path],
+                   check=True, stdout=subprocess.DEVNULL)
+    evaluated = f"{args.other_calibrate_frames}:{frames - 1}"
+    print(f"two subjects: {args.trial} from its frame {args.calibrate_frames} and "
+          f"{args.other_trial}, both at {o_rate:g} Hz, mean places {args.offset_mm:g} mm apart "
+          f"along axis {'xyz'[axis]} (nearest {nearest:.0f} mm); {len(names)} markers, "
+          f"{len(a_parts['parts']) + len(o_parts['parts'])} parts; evaluated on frames "
+          f"{evaluated}", flush=True)
+    results = []
+    for kind, seed in cases(args):
+        perturb = [] if seed is None else args.perturb.split() + ["--seed", str(seed)]
+        cmd = [args.mocap, "eval", "--model", model_path, "--trial", trial_path, "--frames",
+               evaluated, "--json"] + perturb
+        j = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout)
+        results.append(report(kind, seed, None, j))
+    return results
+
+
+def cases(args):
+    runs = [("clean", None)]
+    if args.perturb.strip():
+        runs += [("perturbed", int(s)) for s in args.seeds.split(",") if s.strip()]
+    return runs
+
+
+def report(kind, seed, named, j):
+    row = {"case": kind, "seed": seed, "first_frame_named": named,
+           "accuracy": j["accuracy"], "wrong_rate": j["wrong_rate"], "wrong": j["wrong"],
+           "pose_outliers": j["pose_outliers"], "select_nodes_max": j["select_nodes_max"],
+           "us_per_frame_mean": j["us_per_frame_mean"]}
+    naming = f"first frame {named}  " if named else ""
+    print(f"  {kind:9} seed {seed if seed is not None else '-':>5}: {naming}accuracy "
+          f"{row['accuracy']:.4f}  wrong_rate {row['wrong_rate']:.4f} ({row['wrong']})  "
+          f"pose_outliers {row['pose_outliers']:.4f}  nodes max {row['select_nodes_max']}  "
+          f"{row['us_per_frame_mean']:.0f} us/frame", flush=True)
+    return row
+
+
+def doubled_parts(parts):
+    return {"description": "Two copies of: " + parts.get("description", ""),
+            "parts": prefixed_parts(parts, "a_", "A:") + prefixed_parts(parts, "b_", "B:")}
 
 
 def main():
@@ -175,8 +299,27 @@ def main():
     ap.add_argument("--seeds", default="7,99,1234")
     ap.add_argument("--perturb", default="--occlude 0.1 --gap-frames 10 --ghosts 2 --noise-mm 1",
                     help="mocap eval's perturbation options ('' for clean only)")
+    ap.add_argument("--other-trial", help="the second subject: another recording (TRC or C3D)")
+    ap.add_argument("--other-parts", help="its parts file (with --other-trial)")
+    ap.add_argument("--other-calibrate-frames", type=int, default=100,
+                    help="the composed trial's first frames that calibrate it (default 100)")
+    ap.add_argument("--rate", type=float,
+                    help="the composed trial's rate with --other-trial (default the other's)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
+
+    if args.other_trial:
+        if not args.other_parts:
+            print("two_subjects: --other-trial needs --other-parts", file=sys.stderr)
+            return 2
+        try:
+            results = run_other(args)
+        except (OSError, TrcError, UnicodeDecodeError) as e:
+            print(f"two_subjects: {e}", file=sys.stderr)
+            return 1
+        if args.json:
+            print(json.dumps(results))
+        return 0
 
     try:
         names, rate, units, trial = read_trc(args.trial)
@@ -218,11 +361,8 @@ def main():
     print(f"two subjects: {args.trial} and itself {args.shift_frames} frames later, "
           f"{args.offset_mm:g} mm along axis {'xyz'[axis]}; {len(two_names)} markers, "
           f"{2 * len(parts['parts'])} parts; evaluated on frames {frames}", flush=True)
-    runs = [("clean", None)]
-    if args.perturb.strip():
-        runs += [("perturbed", int(s)) for s in args.seeds.split(",") if s.strip()]
     results = []
-    for kind, seed in runs:
+    for kind, seed in cases(args):
         perturb = [] if seed is None else args.perturb.split() + ["--seed", str(seed)]
         first = os.path.join(args.out, "first.jsonl")
         # The first frame alone: the perturbation is one stream from the seed, frame by frame,
@@ -235,16 +375,7 @@ def main():
         cmd = [args.mocap, "eval", "--model", model_path, "--trial",
                renamed_path if flipped else trial_path, "--frames", frames, "--json"] + perturb
         j = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout)
-        row = {"case": kind, "seed": seed, "first_frame_named": "B A" if flipped else "A B",
-               "accuracy": j["accuracy"], "wrong_rate": j["wrong_rate"], "wrong": j["wrong"],
-               "pose_outliers": j["pose_outliers"], "select_nodes_max": j["select_nodes_max"],
-               "us_per_frame_mean": j["us_per_frame_mean"]}
-        results.append(row)
-        print(f"  {kind:9} seed {seed if seed is not None else '-':>5}: first frame "
-              f"{row['first_frame_named']}  accuracy {row['accuracy']:.4f}  wrong_rate "
-              f"{row['wrong_rate']:.4f} ({row['wrong']})  pose_outliers "
-              f"{row['pose_outliers']:.4f}  nodes max {row['select_nodes_max']}  "
-              f"{row['us_per_frame_mean']:.0f} us/frame", flush=True)
+        results.append(report(kind, seed, "B A" if flipped else "A B", j))
     if args.json:
         print(json.dumps(results))
     return 0

@@ -120,6 +120,15 @@ if(MOCAP_BUILD_BENCHMARKS)
                      --trial ${PROJECT_SOURCE_DIR}/data/hamner_running.trc
                      --parts ${PROJECT_SOURCE_DIR}/models/hamner41.parts.json --seeds 7)
     set_tests_properties(bench_two_subjects_smoke PROPERTIES TIMEOUT 300 LABELS bench)
+    add_test(NAME bench_two_subjects_pair_smoke
+             COMMAND ${MOCAP_PYTHON} ${PROJECT_SOURCE_DIR}/bench/two_subjects.py
+                     --mocap ${bin}/mocap --out ${CMAKE_CURRENT_BINARY_DIR}/two_subjects_pair
+                     --static ${PROJECT_SOURCE_DIR}/data/hamner_static.trc
+                     --trial ${PROJECT_SOURCE_DIR}/data/hamner_running.trc
+                     --parts ${PROJECT_SOURCE_DIR}/models/hamner41.parts.json
+                     --other-trial ${PROJECT_SOURCE_DIR}/data/qualisys_fullbody.c3d
+                     --other-parts ${PROJECT_SOURCE_DIR}/models/qualisys55.parts.json --seeds 7)
+    set_tests_properties(bench_two_subjects_pair_smoke PROPERTIES TIMEOUT 300 LABELS bench)
   endif()
 endif()
 

@@ -36,6 +36,7 @@ commands:
   label      label a file offline
   eval       measure labeling against a labeled trial
   synth      write the built-in synthetic subject
+  convert    a TRC or C3D file as the other, a range of its frames, at another rate
   run        the whole distributed pipeline on this machine, scored against the truth
   bench      benchmarks: table1 (the original's Table 1 here), pipeline (rates, floor)
   keygen     write a CurveZMQ key pair for a service or client
@@ -90,6 +91,18 @@ ground-truth labels, as TRC or C3D. Ghosts are written as extra markers named Gh
   --rate HZ           frame rate (default 120)
   --static            a standing calibration trial instead of walking
   --model-out FILE    also write the model calibrated on the built-in subject
+)";
+
+constexpr const char* kConvertHelp = R"(usage: mocap convert --input FILE -o OUT [options]
+
+Writes a labeled TRC or C3D file as TRC or C3D (by OUT's extension), optionally a range of its
+frames and at another frame rate: each marker linearly interpolated between the two frames around
+each new frame's time, a gap where either is a gap.
+  --input FILE        TRC or C3D file
+  -o, --output FILE   .trc or .c3d
+  --frames A:B        frame range of the input (default all)
+  --rate HZ           frame rate of the output (default the input's)
+  --allow-truncated   keep the complete frames of a file that ends early (a warning)
 )";
 
 std::vector<std::string> with(std::vector<std::string> a, const std::vector<std::string>& b) {
@@ -222,6 +235,20 @@ ExitCode eval_command(const Args& args, std::ostream& out) {
   return ExitCode::success;
 }
 
+ExitCode convert_command(const Args& args, std::ostream& out) {
+  const std::string input = args.required("input");
+  const std::string output = args.required("output");
+  Trial trial = read_trial(input, trial_read_options(args));
+  if (auto f = args.get("frames")) trial = slice(trial, parse_frame_range(*f));
+  const double from = trial.rate_hz;
+  if (args.has("rate")) trial = resample(trial, args.number("rate", from, 1e-3, 1e6));
+  write_trial(output, trial);
+  out << "wrote " << trial.frame_count() << " frames of " << trial.marker_count() << " markers";
+  if (trial.rate_hz != from) out << " at " << trial.rate_hz << " Hz (from " << from << " Hz)";
+  out << " -> " << output << "\n";
+  return ExitCode::success;
+}
+
 ExitCode synth_command(const Args& args, std::ostream& out) {
   synth::Options options;
   options.frames = static_cast<std::size_t>(args.integer("frames", 600, 1, 10'000'000));
@@ -318,6 +345,12 @@ ExitCode run(int argc, const char* const* argv, std::ostream& out, std::ostream&
        false},
       {"keygen", kKeygenHelp, {"out"}, {}, keygen_command, false},
       {"status", kStatusHelp, {"config", "timeout-ms"}, {"json"}, status_command, false},
+      {"convert",
+       kConvertHelp,
+       {"input", "output", "frames", "rate"},
+       {"allow-truncated"},
+       convert_command,
+       false},
       {"synth",
        kSynthHelp,
        {"output", "frames", "rate", "model-out"},

@@ -146,3 +146,43 @@ TEST_CASE("slice copies a clamped range of frames") {
     CHECK_THROWS_AS(mocap::slice(Trial{}, FrameRange{}), mocap::Error);
   }
 }
+
+TEST_CASE("resample interpolates each marker between the frames around each new frame's time") {
+  Trial trial;
+  trial.labels = {"A", "B"};
+  trial.rate_hz = 100;
+  trial.first_frame = 5;
+  const double nan = std::nan("");
+  trial.samples = {{0, 0, 0}, {10, 0, 0}, {10, 20, 0}, {nan, nan, nan}, {20, 40, 0}, {30, 0, 0}};
+  SUBCASE("twice the rate: the old frames kept, midpoints between them, gaps spread") {
+    const Trial up = mocap::resample(trial, 200);
+    REQUIRE(up.frame_count() == 5);  // 0, 5, 10, 15, 20 ms
+    CHECK(up.rate_hz == 200);
+    CHECK(up.first_frame == 1);
+    CHECK(up.labels == trial.labels);
+    CHECK(up.at(0, 0) == trial.at(0, 0));
+    CHECK(up.at(1, 0) == mocap::Vec3{5, 10, 0});
+    CHECK(up.at(2, 0) == trial.at(1, 0));
+    CHECK(up.at(3, 0) == mocap::Vec3{15, 30, 0});
+    CHECK(up.at(4, 1) == trial.at(2, 1));
+    // B is a gap at 10 ms: so are the frames next to it, not the ends.
+    CHECK(up.seen(0, 1));
+    CHECK_FALSE(up.seen(1, 1));
+    CHECK_FALSE(up.seen(2, 1));
+    CHECK_FALSE(up.seen(3, 1));
+    CHECK(up.seen(4, 1));
+  }
+  SUBCASE("down and up again keeps the span and the frame count") {
+    const Trial down = mocap::resample(trial, 50);
+    REQUIRE(down.frame_count() == 2);  // 0 and 20 ms
+    CHECK(down.at(1, 0) == trial.at(2, 0));
+    CHECK(mocap::resample(mocap::resample(trial, 60), 100).frame_count() == 2);
+    CHECK(mocap::resample(trial, 100).samples.size() == trial.samples.size());
+  }
+  SUBCASE("a rate that is not positive, or no frames, throws") {
+    CHECK_THROWS_AS(mocap::resample(trial, 0), mocap::Error);
+    CHECK_THROWS_AS(mocap::resample(trial, -1), mocap::Error);
+    CHECK_THROWS_AS(mocap::resample(trial, std::nan("")), mocap::Error);
+    CHECK_THROWS_AS(mocap::resample(Trial{}, 100), mocap::Error);
+  }
+}

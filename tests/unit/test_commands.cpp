@@ -55,6 +55,22 @@ TEST_CASE("missing and malformed files fail with exit code 1 and name the file")
   CHECK(bad.err.find("invalid JSON") != std::string::npos);
 }
 
+TEST_CASE("convert writes a file as the other format, a range of it, at another rate") {
+  REQUIRE(run_mocap({"synth", "--frames", "100", "--rate", "100", "-o", tmp("conv.trc")}).code ==
+          0);
+  const Run c = run_mocap({"convert", "--input", tmp("conv.trc"), "--frames", "10:", "--rate", "50",
+                           "-o", tmp("conv.c3d")});
+  REQUIRE(c.code == 0);
+  CHECK(c.out.find("wrote 45 frames of 48 markers at 50 Hz (from 100 Hz)") != std::string::npos);
+  const Run back = run_mocap({"convert", "--input", tmp("conv.c3d"), "-o", tmp("conv2.trc")});
+  REQUIRE(back.code == 0);
+  CHECK(back.out.find("wrote 45 frames of 48 markers ->") != std::string::npos);
+  CHECK(
+      run_mocap({"convert", "--input", tmp("conv.trc"), "--rate", "0", "-o", tmp("x.trc")}).code ==
+      2);
+  CHECK(run_mocap({"convert", "--input", tmp("missing.trc"), "-o", tmp("x.trc")}).code == 1);
+}
+
 TEST_CASE("synth, calibrate, label and eval work together") {
   REQUIRE(run_mocap({"synth", "--static", "--frames", "60", "-o", tmp("static.trc")}).code == 0);
   REQUIRE(run_mocap({"synth", "--frames", "240", "--seed", "3", "-o", tmp("walk.c3d")}).code == 0);

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cctype>
 #include <charconv>
+#include <cmath>
 #include <limits>
 
 #include "mocap/base/error.hpp"
@@ -93,6 +94,41 @@ Trial slice(const Trial& trial, const FrameRange& range) {
   const auto end = trial.samples.begin() + static_cast<std::ptrdiff_t>((last + 1) * markers);
   part.samples.assign(begin, end);
   return part;
+}
+
+Trial resample(const Trial& trial, double rate_hz) {
+  if (!(rate_hz > 0) || !std::isfinite(rate_hz) || !(trial.rate_hz > 0)) {
+    throw Error("cannot resample from " + std::to_string(trial.rate_hz) + " Hz to " +
+                std::to_string(rate_hz) + " Hz");
+  }
+  const std::size_t frames = trial.frame_count(), markers = trial.marker_count();
+  if (frames == 0) throw Error("cannot resample a trial without frames");
+  // Frames whose time lies within the original span, the last one included when it falls on
+  // it (to a millionth of a frame, so that 60 -> 120 -> 60 Hz keeps the frame count).
+  const double span = double(frames - 1) / trial.rate_hz;
+  const auto count = static_cast<std::size_t>(std::floor(span * rate_hz + 1e-6)) + 1;
+  Trial out;
+  out.labels = trial.labels;
+  out.rate_hz = rate_hz;
+  out.first_frame = 1;
+  out.samples.resize(count * markers, nan_vec());
+  for (std::size_t k = 0; k < count; ++k) {
+    const double at = double(k) / rate_hz * trial.rate_hz;  // in original frames
+    auto f = static_cast<std::size_t>(std::floor(at + 1e-6));
+    if (f >= frames - 1) f = frames - 1;
+    const double w = std::clamp(at - double(f), 0.0, 1.0);
+    const bool exact = w < 1e-6 || f == frames - 1;
+    for (std::size_t m = 0; m < markers; ++m) {
+      const Vec3& a = trial.at(f, m);
+      if (exact) {
+        out.at(k, m) = a;
+        continue;
+      }
+      const Vec3& b = trial.at(f + 1, m);
+      if (is_finite(a) && is_finite(b)) out.at(k, m) = a + (b - a) * w;
+    }
+  }
+  return out;
 }
 
 }  // namespace mocap

@@ -51,4 +51,10 @@ TrialSpec parse_trial_spec(const std::string& text);
 /// Copy of frames [range.first, range.last] (clamped). Throws Error if the range is empty.
 Trial slice(const Trial& trial, const FrameRange& range);
 
+/// The trial at another frame rate, over the same span of time: frame k is at k / rate_hz
+/// seconds from the first, each marker linearly interpolated between the two frames around it,
+/// and a gap (NaN) where either of them is a gap. Throws Error for a rate that is not finite
+/// and positive, or a trial without frames.
+Trial resample(const Trial& trial, double rate_hz);
+
 }  // namespace mocap
