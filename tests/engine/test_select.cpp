@@ -308,7 +308,7 @@ struct Chains {
   Trial trial;
 };
 
-Chains two_chains() {
+Chains two_chains(bool second = true) {
   const Vec3 shapes[3][4] = {{{0, 0, 0}, {110, 15, 0}, {35, 85, 10}, {60, 30, -140}},
                              {{0, 20, 30}, {95, -25, 10}, {25, 65, 75}, {55, 0, 150}},
                              {{0, 0, 0}, {70, 40, 5}, {-30, 55, 40}, {20, -10, 95}}};
@@ -317,6 +317,7 @@ Chains two_chains() {
   Chains out;
   PartsSpec spec;
   for (const std::string who : {"X", "Y"}) {
+    if (who == "Y" && !second) break;
     auto marker = [&](int part, int k) { return who + ":" + names[part] + std::to_string(k); };
     for (int p = 0; p < 3; ++p) {
       PartSpec part;
@@ -340,6 +341,7 @@ Chains two_chains() {
   };
   for (std::size_t f = 0; f < 200; ++f) {
     for (std::mt19937* rng : {&rng_x, &rng_y}) {
+      if (rng == &rng_y && !second) break;
       const Pose a = toy::random_pose(*rng);
       const Mat3 ab = bend(angle(*rng)), bc = bend(angle(*rng));
       const Vec3 shift = rng == &rng_y ? Vec3{1500, 0, 0} : Vec3{0, 0, 0};
@@ -424,5 +426,39 @@ TEST_CASE("two subjects of one marker set: pieces seen apart are named only wher
         }
       }
     }
+  }
+}
+
+TEST_CASE("two parts too far apart for the chain between them are both left unlabeled") {
+  const Chains chain = two_chains(false);
+  const Model& model = chain.model;
+  CHECK(model.subject_twins[0].empty());  // one subject: nothing to tell apart
+  // The last frame without the middle part, the end part where the frame has it or 1 m away
+  // (farther from the first part than the middle part could ever hold it).
+  for (const double away : {0.0, 1000.0}) {
+    CAPTURE(away);
+    std::vector<Vec3> points;
+    for (std::size_t m = 0; m < model.marker_count(); ++m) {
+      const std::string& label = model.markers[m];
+      if (label[2] == 'b') continue;
+      points.push_back(chain.trial.at(199, m) + Vec3{0, 0, label[2] == 'c' ? away : 0.0});
+    }
+    Labeler labeler(model);
+    const Labeling& l = labeler.label(points);
+    for (const char* part : {"x_a", "x_c"}) {
+      CAPTURE(part);
+      const Part& p = model.parts[static_cast<std::size_t>(model.find_part(part))];
+      for (const int m : p.markers) {
+        const MarkerLabel& label = l.markers[static_cast<std::size_t>(m)];
+        if (away == 0.0) {
+          CHECK(label.status == MarkerStatus::observed);
+        } else {
+          // One of the two is wrong and nothing tells which: neither is published.
+          CHECK(label.status == MarkerStatus::missing);
+          CHECK(label.source == MarkerSource::ambiguous);
+        }
+      }
+    }
+    CHECK(l.unlabeled.size() == (away == 0.0 ? 0u : 8u));
   }
 }

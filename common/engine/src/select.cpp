@@ -1392,6 +1392,90 @@ void assess_labels(const Model& model, const Cloud& cloud,
   }
 }
 
+/// Part p and all its labels withdrawn: its markers missing with source ambiguous (no withheld
+/// place, so the next frame predicts nothing from them), its points unlabeled, not found.
+void withhold_part(const Model& model, std::size_t p, SelectScratch& s, Labeling& out) {
+  for (const int m : model.parts[p].markers) {
+    MarkerLabel& l = out.markers[uz(m)];
+    if (l.status == MarkerStatus::observed && l.point >= 0 &&
+        s.owner[uz(l.point)] == static_cast<int>(p))
+      s.owner[uz(l.point)] = -1;
+    l = MarkerLabel{};
+    l.source = MarkerSource::ambiguous;
+  }
+  out.parts[p] = PartPlacement{};
+}
+
+// Added to Model::group_reach before two labels count as too far apart: the bound is made of
+// calibrated ranges, and a marker seen is up to a few millimetres off.
+constexpr double kReachSlackMm = 50.0;
+
+/// Withdraws the parts whose observed markers lie farther from those of another part of the same
+/// subject than any chain of parts and links between them reaches (Model::group_reach): two
+/// such parts cannot both be right. The part that is too far from the most others goes first;
+/// when several are as far from as many, all of them (nothing tells which is wrong); again until
+/// no two are too far apart. This is what catches a part placed on another subject's markers or
+/// on a far ghost, which links to hidden neighbours cannot reject.
+void withhold_out_of_reach(const Model& model, SelectScratch& s, Labeling& out) {
+  const std::size_t n = model.parts.size();
+  if (model.group_reach.size() != n || model.marker_in_group.size() != model.marker_count()) return;
+  auto& far = s.far_pairs;
+  far.clear();
+  // Each group's observed markers, once (their place in the group, part and position), and
+  // each part's first one. Every marker is held against every other part's first: a part with
+  // one marker out of reach is found through that marker, and a part wholly out of reach
+  // through any of its own (a fraction of all pairs, a microsecond a frame less on 48 markers).
+  auto& seen = s.reach_seen;
+  auto& first = s.reach_first;
+  for (std::size_t g = 0; g < n; ++g) {
+    const std::vector<int>& members = model.group_markers[g];
+    if (members.size() < 2) continue;
+    seen.clear();
+    first.clear();
+    make_room(seen, members.size());
+    make_room(first, members.size());
+    for (const int m : members) {
+      const MarkerLabel& l = out.markers[uz(m)];
+      if (l.status != MarkerStatus::observed) continue;
+      const int part = model.marker_part[uz(m)];
+      if (seen.empty() || seen.back().part != part) first.push_back(seen.size());
+      seen.push_back({l.position, model.marker_in_group[uz(m)], part});
+    }
+    if (first.size() < 2) continue;
+    const std::size_t k = members.size();
+    const float* reach = model.group_reach[g].data();
+    for (const SelectScratch::Seen& x : seen) {
+      const float* row = reach + uz(x.slot) * k;
+      for (const std::size_t f : first) {
+        const SelectScratch::Seen& y = seen[f];
+        if (y.part == x.part) continue;
+        const double limit = double(row[y.slot]) + kReachSlackMm;
+        if (!(squared_distance(x.at, y.at) > limit * limit)) continue;
+        const auto pq = std::make_pair(std::min(x.part, y.part), std::max(x.part, y.part));
+        if (std::find(far.begin(), far.end(), pq) != far.end()) continue;
+        make_room(far, far.size() + 1);
+        far.push_back(pq);
+      }
+    }
+  }
+  auto& count = s.far_count;
+  while (!far.empty()) {
+    count.assign(n, 0);
+    int most = 0;
+    for (const auto& [p, q] : far) {
+      most = std::max({most, ++count[uz(p)], ++count[uz(q)]});
+    }
+    for (std::size_t p = 0; p < n; ++p) {
+      if (count[p] == most) withhold_part(model, p, s, out);
+    }
+    far.erase(std::remove_if(far.begin(), far.end(),
+                             [&](const std::pair<int, int>& pq) {
+                               return count[uz(pq.first)] == most || count[uz(pq.second)] == most;
+                             }),
+              far.end());
+  }
+}
+
 /// Whether a label shows where its marker is this frame: observed, or estimated from its own
 /// part's fit on seen points.
 bool placed_by_frame(const MarkerLabel& l) {
@@ -1554,18 +1638,8 @@ void withhold_undecided_twins(const Model& model, bool hint, SelectScratch& s, L
     });
   }
   for (std::size_t p = 0; p < n; ++p) {
-    if (!(t.flags[p] & kPlaced) ||
-        !(t.flags[uz(uf_root(t.piece, static_cast<int>(p)))] & kUndecided))
-      continue;
-    for (const int m : model.parts[p].markers) {
-      MarkerLabel& l = out.markers[uz(m)];
-      if (l.status == MarkerStatus::observed && l.point >= 0 &&
-          s.owner[uz(l.point)] == static_cast<int>(p))
-        s.owner[uz(l.point)] = -1;
-      l = MarkerLabel{};
-      l.source = MarkerSource::ambiguous;
-    }
-    out.parts[p] = PartPlacement{};
+    if ((t.flags[p] & kPlaced) && (t.flags[uz(uf_root(t.piece, static_cast<int>(p)))] & kUndecided))
+      withhold_part(model, p, s, out);
   }
 }
 
@@ -1607,6 +1681,7 @@ void select(const Model& model, const Cloud& cloud, const std::vector<const Cand
   refine_permutations(model, sets, scratch, out);
   assess_labels(model, cloud, sets, scratch, out);
   withhold_undecided_twins(model, hint, scratch, out);
+  withhold_out_of_reach(model, scratch, out);
   finish_labeling(cloud, previous, scratch, out);
 }
 

@@ -122,6 +122,14 @@ struct Model {
   /// same to a frame, and only the past tells them apart: select() leaves them unlabeled when
   /// nothing does. Empty for a model of one subject.
   std::vector<std::vector<int>> subject_twins;
+  /// Per marker: its place among its group's markers (group_markers of its part's group).
+  std::vector<int> marker_in_group;
+  /// Per group (by its root, part_group): its markers, and the farthest any two of them can be
+  /// apart (mm, row-major in marker_in_group order): the shortest chain of template distances
+  /// (plus their tolerance) and link ranges' upper ends that joins them, +inf where none does.
+  /// Two labels further apart than that cannot both be right (select() uses it).
+  std::vector<std::vector<int>> group_markers;
+  std::vector<std::vector<float>> group_reach;
   Provenance provenance;
 
   std::size_t marker_count() const { return markers.size(); }
@@ -132,6 +140,9 @@ struct Model {
   /// Derived tables (slots, seeds, link indices) and new shape stamps; call after editing parts
   /// or links.
   void index();
+
+ private:
+  void index_reach();
 };
 
 }  // namespace mocap

@@ -48,6 +48,14 @@ struct SelectScratch {
   std::vector<double> values;             ///< per part and candidate: its held value
   std::vector<double> value_bounds;       ///< the same: what it is known not to exceed
   std::vector<std::size_t> value_base;    ///< per part: its offset into values
+  std::vector<std::pair<int, int>> far_pairs;  ///< parts whose labels are too far apart
+  std::vector<int> far_count;                  ///< per part: how many far_pairs hold it
+  struct Seen {
+    Vec3 at;
+    int slot, part;  ///< place among its group's markers (Model::marker_in_group), part
+  };
+  std::vector<Seen> reach_seen;          ///< one group's observed markers, part by part
+  std::vector<std::size_t> reach_first;  ///< each part's first in reach_seen
   /// The test of subjects that wear the same markers (withhold_undecided_twins in select.cpp).
   struct Twins {
     std::vector<int> piece;         ///< per part: union-find parent over the links seen
