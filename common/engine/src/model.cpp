@@ -274,11 +274,17 @@ std::vector<std::vector<int>> find_subject_twins(const std::vector<std::vector<i
       add(u, p);
     }
   }
+  // Per part, the parts linked to it.
+  std::vector<std::vector<std::size_t>> neighbours(n);
+  for (std::size_t p = 0; p < n; ++p) {
+    for (std::size_t r = 0; r < n; ++r) {
+      if (r != p && linked[p * n + r]) neighbours[p].push_back(r);
+    }
+  }
   // How many parts linked to p have a twin linked to q.
   auto agree = [&](std::size_t p, std::size_t q) {
     int count = 0;
-    for (std::size_t r = 0; r < n; ++r) {
-      if (r == p || !linked[p * n + r]) continue;
+    for (const std::size_t r : neighbours[p]) {
       for (const int t : across[r]) {
         const auto u = static_cast<std::size_t>(t);
         if (u != q && linked[q * n + u]) {
@@ -290,20 +296,24 @@ std::vector<std::vector<int>> find_subject_twins(const std::vector<std::vector<i
     return count;
   };
   std::vector<std::vector<int>> copies(n);
+  std::vector<int> score, best(n, -1);  // best: per group, the highest score of p's twins there
   for (std::size_t p = 0; p < n; ++p) {
+    score.clear();
     for (const int q : across[p]) {
       const auto u = static_cast<std::size_t>(q);
-      const int mine = agree(p, u);
-      bool best = true;
-      for (const int other : across[p]) {
-        const auto v = static_cast<std::size_t>(other);
-        if (v != u && group[v] == group[u] && agree(p, v) > mine) best = false;
-      }
-      if (best) {
-        copies[p].push_back(q);
+      score.push_back(agree(p, u));
+      int& b = best[static_cast<std::size_t>(group[u])];
+      b = std::max(b, score.back());
+    }
+    for (std::size_t i = 0; i < across[p].size(); ++i) {
+      const auto u = static_cast<std::size_t>(across[p][i]);
+      if (score[i] == best[static_cast<std::size_t>(group[u])]) {
+        copies[p].push_back(static_cast<int>(u));
         copies[u].push_back(static_cast<int>(p));
       }
     }
+    for (const int q : across[p])
+      best[static_cast<std::size_t>(group[static_cast<std::size_t>(q)])] = -1;
   }
   for (auto& list : copies) {
     std::sort(list.begin(), list.end());
@@ -395,7 +405,10 @@ void Model::index_reach() {
   constexpr float kFar = std::numeric_limits<float>::infinity();
   for (std::size_t g = 0; g < n; ++g) {
     const std::size_t k = group_markers[g].size();
-    if (k == 0) continue;
+    // The chains are found in k^3 steps: a group larger than this is left without (its labels
+    // are not held to a reach; select() checks only groups that have one).
+    constexpr std::size_t kMostMarkers = 512;
+    if (k == 0 || k > kMostMarkers) continue;
     auto& reach = group_reach[g];
     reach.assign(k * k, kFar);
     for (std::size_t i = 0; i < k; ++i) reach[i * k + i] = 0;

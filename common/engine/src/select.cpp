@@ -1429,7 +1429,8 @@ void withhold_out_of_reach(const Model& model, SelectScratch& s, Labeling& out) 
   auto& first = s.reach_first;
   for (std::size_t g = 0; g < n; ++g) {
     const std::vector<int>& members = model.group_markers[g];
-    if (members.size() < 2) continue;
+    if (members.size() < 2 || model.group_reach[g].size() != members.size() * members.size())
+      continue;
     seen.clear();
     first.clear();
     make_room(seen, members.size());

@@ -117,17 +117,20 @@ struct Model {
   /// stand where the part is looked for, so its search does not stop at the first whole
   /// placement.
   std::vector<std::vector<int>> shape_twins;
-  /// Per part: the parts of other subjects or props that share its shape (shape_twins, either
-  /// way round). Seen apart from the rest of their subjects, a part and such a twin look the
-  /// same to a frame, and only the past tells them apart: select() leaves them unlabeled when
-  /// nothing does. Empty for a model of one subject.
+  /// Per part: its copies on the other subjects or props, the parts there that share its shape
+  /// (shape_twins, either way round); of two or more on one subject, those whose linked parts
+  /// share its linked parts' shapes most often (a left thigh may have a right thigh's shape, but
+  /// only the left one links to a left shank). Seen apart from the rest of their subjects, a part
+  /// and its copy look the same to a frame, and only the past tells them apart: select() leaves
+  /// them unlabeled when nothing does. Empty for a model of one subject.
   std::vector<std::vector<int>> subject_twins;
   /// Per marker: its place among its group's markers (group_markers of its part's group).
   std::vector<int> marker_in_group;
   /// Per group (by its root, part_group): its markers, and the farthest any two of them can be
   /// apart (mm, row-major in marker_in_group order): the shortest chain of template distances
   /// (plus their tolerance) and link ranges' upper ends that joins them, +inf where none does.
-  /// Two labels further apart than that cannot both be right (select() uses it).
+  /// Two labels further apart than that cannot both be right (select() uses it). Empty for a
+  /// group of more than 512 markers.
   std::vector<std::vector<int>> group_markers;
   std::vector<std::vector<float>> group_reach;
   Provenance provenance;
