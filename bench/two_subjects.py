@@ -314,7 +314,7 @@ def main():
             return 2
         try:
             results = run_other(args)
-        except (OSError, TrcError, UnicodeDecodeError) as e:
+        except (OSError, TrcError, UnicodeDecodeError, subprocess.CalledProcessError) as e:
             print(f"two_subjects: {e}", file=sys.stderr)
             return 1
         if args.json:

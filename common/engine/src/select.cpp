@@ -1502,10 +1502,9 @@ constexpr char kUndecided = 8;  // piece: its naming is decided neither by the f
 /// class is decided when one of its markers was found where the previous frame predicts it.
 /// When no class of the two subjects is, the class with the most observed markers names the two
 /// subjects (either naming is right for it) and decides itself. The other classes that hold a
-/// part with a copy on the other subject are left unlabeled
-/// (source ambiguous, no withheld place, so the next frame predicts nothing from them): a shank
-/// and foot seen without their thigh and with no past, say, stay unlabeled until a link joins
-/// them to their subject.
+/// part with a copy on the other subject are left unlabeled (withhold_part()): a shank and foot
+/// seen without their thigh and with no past, say, stay unlabeled until a link joins them to
+/// their subject.
 void withhold_undecided_twins(const Model& model, bool hint, SelectScratch& s, Labeling& out) {
   const std::size_t n = model.parts.size();
   if (model.subject_twins.size() != n || model.part_group.size() != n) return;

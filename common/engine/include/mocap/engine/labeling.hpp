@@ -14,9 +14,11 @@ const char* to_string(MarkerStatus status);
 /// What placed a marker label. For an observed or estimated marker, the evidence it rests on:
 /// `fit`, the part's rigid fit on 3 or more seen markers; `links`, the link ranges to the
 /// neighbouring parts' labeled markers (loose groups); `hint`, the previous frames' pose of a
-/// part seen on fewer than 3 markers. For a missing marker: `ambiguous` when a point was its
-/// best reading but another reading gave that point a different label almost as well, so it
-/// was left unlabeled rather than guessed; else `none`.
+/// part seen on fewer than 3 markers. For a missing marker: `ambiguous` when it was left
+/// unlabeled rather than guessed: a point was its best reading but another reading gave that
+/// point a different label almost as well, or its part was withdrawn (its labels out of reach of
+/// another part of its subject, or its subject undecided between two that wear the same
+/// markers; see select()); else `none`.
 enum class MarkerSource : std::uint8_t { none = 0, fit = 1, links = 2, hint = 3, ambiguous = 4 };
 
 const char* to_string(MarkerSource source);

@@ -77,7 +77,8 @@ struct SelectScratch {
 /// on fewer than 3 markers near last frame's pose when a previous labeling is given, estimates
 /// unseen markers, and fills `out`. Where subjects wear the same markers (Model::subject_twins),
 /// the parts whose naming neither the frame's links nor the previous frame decide are left
-/// unlabeled, flagged ambiguous.
+/// unlabeled, flagged ambiguous; so are parts whose labels lie farther from another part's than
+/// the chain of parts between them reaches (Model::group_reach).
 /// `sets` is indexed by part; a part with no set (nullptr) is treated as not found.
 void select(const Model& model, const Cloud& cloud, const std::vector<const CandidateSet*>& sets,
             const Labeling* previous, Labeling& out, SelectScratch& scratch,
