@@ -1,7 +1,9 @@
 #include <doctest/doctest.h>
 
 #include <array>
+#include <cctype>
 #include <random>
+#include <string>
 
 #include "mocap/engine/calibrate.hpp"
 #include "mocap/engine/labeler.hpp"
@@ -302,7 +304,7 @@ namespace {
 
 /// Two bodies that wear one marker set, "X:" and "Y:" (parts x_a ... y_c): a chain of three
 /// rigid parts a - b - c, each linked to the next, bending at two hinges. Y is 1500 mm away
-/// and moves on its own.
+/// and moves on its own; without `second`, X alone.
 struct Chains {
   Model model;
   Trial trial;
