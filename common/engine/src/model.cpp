@@ -387,15 +387,17 @@ void Model::index() {
     }
   }
   subject_twins = find_subject_twins(shape_twins, part_group, pair_linked);
-  index_reach();
+  index_groups();
 }
 
-void Model::index_reach() {
+void Model::index_groups() {
   const std::size_t n = parts.size();
   marker_in_group.assign(markers.size(), -1);
+  group_parts.assign(n, {});
   group_markers.assign(n, {});
   group_reach.assign(n, {});
   for (std::size_t p = 0; p < n; ++p) {
+    group_parts[static_cast<std::size_t>(part_group[p])].push_back(static_cast<int>(p));
     auto& list = group_markers[static_cast<std::size_t>(part_group[p])];
     for (const int m : parts[p].markers) {
       marker_in_group[static_cast<std::size_t>(m)] = static_cast<int>(list.size());
@@ -403,41 +405,45 @@ void Model::index_reach() {
     }
   }
   constexpr float kFar = std::numeric_limits<float>::infinity();
+  // Every direct bound first, each kept where it joins two markers of one group.
+  auto join = [&](int a, int b, double d) {
+    const auto g = static_cast<std::size_t>(
+        part_group[static_cast<std::size_t>(marker_part[static_cast<std::size_t>(a)])]);
+    auto& reach = group_reach[g];
+    if (reach.empty()) return;
+    const std::size_t k = group_markers[g].size();
+    const auto i = static_cast<std::size_t>(marker_in_group[static_cast<std::size_t>(a)]);
+    const auto j = static_cast<std::size_t>(marker_in_group[static_cast<std::size_t>(b)]);
+    const auto v = static_cast<float>(d);
+    reach[i * k + j] = std::min(reach[i * k + j], v);
+    reach[j * k + i] = std::min(reach[j * k + i], v);
+  };
   for (std::size_t g = 0; g < n; ++g) {
     const std::size_t k = group_markers[g].size();
     // The chains are found in k^3 steps: a group larger than this is left without (its labels
     // are not held to a reach; select() checks only groups that have one).
     constexpr std::size_t kMostMarkers = 512;
     if (k == 0 || k > kMostMarkers) continue;
-    auto& reach = group_reach[g];
-    reach.assign(k * k, kFar);
-    for (std::size_t i = 0; i < k; ++i) reach[i * k + i] = 0;
-    auto join = [&](int a, int b, double d) {
-      const auto i = static_cast<std::size_t>(marker_in_group[static_cast<std::size_t>(a)]);
-      const auto j = static_cast<std::size_t>(marker_in_group[static_cast<std::size_t>(b)]);
-      const auto v = static_cast<float>(d);
-      reach[i * k + j] = std::min(reach[i * k + j], v);
-      reach[j * k + i] = std::min(reach[j * k + i], v);
-    };
-    for (std::size_t p = 0; p < n; ++p) {
-      const Part& part = parts[p];
-      if (static_cast<std::size_t>(part_group[p]) != g) continue;
-      const std::size_t size = part.size();
-      if (part.distance.size() != size * size || part.tolerance.size() != size * size) continue;
-      for (std::size_t a = 0; a < size; ++a) {
-        for (std::size_t b = a + 1; b < size; ++b) {
-          join(part.markers[a], part.markers[b],
-               part.dist(static_cast<int>(a), static_cast<int>(b)) +
-                   part.tol(static_cast<int>(a), static_cast<int>(b)));
-        }
+    group_reach[g].assign(k * k, kFar);
+    for (std::size_t i = 0; i < k; ++i) group_reach[g][i * k + i] = 0;
+  }
+  for (const Part& part : parts) {
+    const std::size_t size = part.size();
+    if (part.distance.size() != size * size || part.tolerance.size() != size * size) continue;
+    for (std::size_t a = 0; a < size; ++a) {
+      for (std::size_t b = a + 1; b < size; ++b) {
+        join(part.markers[a], part.markers[b],
+             part.dist(static_cast<int>(a), static_cast<int>(b)) +
+                 part.tol(static_cast<int>(a), static_cast<int>(b)));
       }
     }
-    for (const LinkRange& r : link_ranges) {
-      if (static_cast<std::size_t>(
-              part_group[static_cast<std::size_t>(marker_part[static_cast<std::size_t>(r.a)])]) ==
-          g)
-        join(r.a, r.b, r.max_mm);
-    }
+  }
+  for (const LinkRange& r : link_ranges) join(r.a, r.b, r.max_mm);
+  // Then the shortest chains (Floyd-Warshall), group by group.
+  for (std::size_t g = 0; g < n; ++g) {
+    auto& reach = group_reach[g];
+    const std::size_t k = group_markers[g].size();
+    if (reach.empty()) continue;
     for (std::size_t via = 0; via < k; ++via) {
       for (std::size_t i = 0; i < k; ++i) {
         const float to_via = reach[i * k + via];

@@ -1055,6 +1055,15 @@ void predict_markers(const Model& model, const Labeling& previous, SelectScratch
   }
 }
 
+/// Whether marker m, in slot `slot` of its part, is found at `at` where the hint predicts it:
+/// within the marker's lookup radius of the prediction (s.predicted, by predict_markers()), or
+/// kHintReachMm for a part made without radii.
+bool where_predicted(const Part& part, std::size_t slot, std::size_t m, const Vec3& at,
+                     const SelectScratch& s) {
+  const double reach = slot < part.radius.size() ? part.radius[slot] : kHintReachMm;
+  return s.predictable[m] && distance(s.predicted[m], at) < reach;
+}
+
 /// Each candidate's score with the small continuity bonus of the hint (per marker found where
 /// the previous frame predicts it), into s.scores.
 void hinted_scores(const Model& model, const std::vector<const CandidateSet*>& sets, bool hint,
@@ -1072,8 +1081,7 @@ void hinted_scores(const Model& model, const std::vector<const CandidateSet*>& s
       if (hint) {
         for (std::size_t slot = 0; slot < part.size(); ++slot) {
           const auto m = uz(part.markers[slot]);
-          if (c.points[slot] >= 0 && s.predictable[m] &&
-              distance(s.predicted[m], c.positions[slot]) < part.radius[slot]) {
+          if (c.points[slot] >= 0 && where_predicted(part, slot, m, c.positions[slot], s)) {
             score += bonus;
           }
         }
@@ -1518,8 +1526,6 @@ void withhold_undecided_twins(const Model& model, bool hint, SelectScratch& s, L
   t.flags.assign(n, 0);
   t.class_weight.resize(n);
   t.class_flags.resize(n);
-  t.group_start.assign(n + 1, 0);
-  t.group_parts.resize(n);
   make_room(t.pairs, copies);
   t.pairs.clear();
   for (std::size_t p = 0; p < n; ++p) {
@@ -1532,9 +1538,7 @@ void withhold_undecided_twins(const Model& model, bool hint, SelectScratch& s, L
       t.flags[p] |= kPlaced;
       if (l.status != MarkerStatus::observed) continue;
       ++t.weight[p];
-      const double reach = slot < part.radius.size() ? part.radius[slot] : kHintReachMm;
-      if (hint && s.predictable[m] && distance(l.position, s.predicted[m]) < reach)
-        t.flags[p] |= kAnchored;
+      if (hint && where_predicted(part, slot, m, l.position, s)) t.flags[p] |= kAnchored;
     }
   }
   for (const LinkRange& r : model.link_ranges) {
@@ -1564,29 +1568,20 @@ void withhold_undecided_twins(const Model& model, bool hint, SelectScratch& s, L
   if (t.pairs.empty()) return;
   std::sort(t.pairs.begin(), t.pairs.end());
   t.pairs.erase(std::unique(t.pairs.begin(), t.pairs.end()), t.pairs.end());
-  // The placed parts of each group, by group root.
-  for (std::size_t p = 0; p < n; ++p) {
-    if (t.flags[p] & kPlaced) ++t.group_start[uz(model.part_group[p]) + 1];
-  }
-  for (std::size_t g = 0; g < n; ++g) t.group_start[g + 1] += t.group_start[g];
-  for (std::size_t p = 0; p < n; ++p) {
-    if (t.flags[p] & kPlaced)
-      t.group_parts[uz(t.group_start[uz(model.part_group[p])]++)] = static_cast<int>(p);
-  }
-  for (std::size_t g = n; g > 0; --g) t.group_start[g] = t.group_start[g - 1];
-  t.group_start[0] = 0;
   for (const auto& [g, h] : t.pairs) {
-    const int* const parts = t.group_parts.data();
-    const int* const ends[2][2] = {
-        {parts + t.group_start[uz(g)], parts + t.group_start[uz(g) + 1]},
-        {parts + t.group_start[uz(h)], parts + t.group_start[uz(h) + 1]}};
-    // Visits each piece of the two groups once, at its root (a placed part of the same group).
-    auto each_piece = [&](auto&& visit) {
-      for (const auto& range : ends) {
-        for (const int* p = range[0]; p != range[1]; ++p) {
-          if (uf_root(t.piece, *p) == *p) visit(*p);
+    // Visits each placed part of the two groups (Model::group_parts), in order.
+    auto each_placed = [&](auto&& visit) {
+      for (const int group : {g, h}) {
+        for (const int p : model.group_parts[uz(group)]) {
+          if (t.flags[uz(p)] & kPlaced) visit(p);
         }
       }
+    };
+    // Each piece of the two groups once, at its root (a placed part of the same group).
+    auto each_piece = [&](auto&& visit) {
+      each_placed([&](int p) {
+        if (uf_root(t.piece, p) == p) visit(p);
+      });
     };
     each_piece([&](int piece) {
       t.klass[uz(piece)] = piece;
@@ -1596,22 +1591,20 @@ void withhold_undecided_twins(const Model& model, bool hint, SelectScratch& s, L
     // Joined only through a part's one copy on the other subject: a part with two (a left
     // forearm with the shape of both forearms there) can be renamed either way, and a class
     // decided through one of them says nothing of the other.
-    for (const auto& range : ends) {
-      for (const int* p = range[0]; p != range[1]; ++p) {
-        const int other = model.part_group[uz(*p)] == g ? h : g;
-        int copy = -1, count = 0;
-        for (const int q : model.subject_twins[uz(*p)]) {
-          if (model.part_group[uz(q)] != other) continue;
-          copy = q;
-          ++count;
-        }
-        if (count == 0) continue;
-        const int piece = uf_root(t.piece, *p);
-        t.class_flags[uz(piece)] |= kHasCopy;  // this piece's still, gathered per class below
-        if (count == 1 && (t.flags[uz(copy)] & kPlaced))
-          uf_join(t.klass, piece, uf_root(t.piece, copy));
+    each_placed([&](int p) {
+      const int other = model.part_group[uz(p)] == g ? h : g;
+      int copy = -1, count = 0;
+      for (const int q : model.subject_twins[uz(p)]) {
+        if (model.part_group[uz(q)] != other) continue;
+        copy = q;
+        ++count;
       }
-    }
+      if (count == 0) return;
+      const int piece = uf_root(t.piece, p);
+      t.class_flags[uz(piece)] |= kHasCopy;  // this piece's still, gathered per class below
+      if (count == 1 && (t.flags[uz(copy)] & kPlaced))
+        uf_join(t.klass, piece, uf_root(t.piece, copy));
+    });
     each_piece([&](int piece) {
       const auto c = uz(uf_root(t.klass, piece));
       t.class_weight[c] += t.weight[uz(piece)];

@@ -124,6 +124,8 @@ struct Model {
   /// and its copy look the same to a frame, and only the past tells them apart: select() leaves
   /// them unlabeled when nothing does. Empty for a model of one subject.
   std::vector<std::vector<int>> subject_twins;
+  /// Per group (by its root, part_group): its parts, in index order; empty for other parts.
+  std::vector<std::vector<int>> group_parts;
   /// Per marker: its place among its group's markers (group_markers of its part's group).
   std::vector<int> marker_in_group;
   /// Per group (by its root, part_group): its markers, and the farthest any two of them can be
@@ -145,7 +147,7 @@ struct Model {
   void index();
 
  private:
-  void index_reach();
+  void index_groups();
 };
 
 }  // namespace mocap

@@ -64,8 +64,7 @@ struct SelectScratch {
     std::vector<char> flags;        ///< per part, then per piece root: what is known of it
     std::vector<int> class_weight;  ///< per class root: its observed markers
     std::vector<char> class_flags;  ///< per class root: what is known of it
-    std::vector<int> group_start, group_parts;  ///< the placed parts of each group, in order
-    std::vector<std::pair<int, int>> pairs;     ///< groups that are copies, lower first
+    std::vector<std::pair<int, int>> pairs;  ///< groups that are copies, lower first
   } twins;
 };
 
