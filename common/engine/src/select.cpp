@@ -1568,7 +1568,8 @@ void withhold_undecided_twins(const Model& model, bool hint, SelectScratch& s, L
   if (t.pairs.empty()) return;
   std::sort(t.pairs.begin(), t.pairs.end());
   t.pairs.erase(std::unique(t.pairs.begin(), t.pairs.end()), t.pairs.end());
-  for (const auto& [g, h] : t.pairs) {
+  for (const std::pair<int, int>& pair : t.pairs) {
+    const int g = pair.first, h = pair.second;  // named, not bound: lambdas capture them
     // Visits each placed part of the two groups (Model::group_parts), in order.
     auto each_placed = [&](auto&& visit) {
       for (const int group : {g, h}) {
